@@ -1,0 +1,581 @@
+//! Text → spanned AST, one logical statement at a time (see `split.rs`), with
+//! pest doing the per-statement grammar and syntax errors turned into located,
+//! readable diagnostics.
+
+use crate::ast::*;
+use crate::diag::Diagnostics;
+use crate::source::{FileId, Span};
+use crate::split::{Piece, split};
+use pest::Parser as _;
+use pest::iterators::Pair;
+use pest::pratt_parser::{Assoc, Op, PrattParser};
+use std::sync::OnceLock;
+
+mod grammar {
+    #![allow(missing_docs, unreachable_pub)]
+    #[derive(pest_derive::Parser)]
+    #[grammar = "grammar.pest"]
+    pub(crate) struct GModelParser;
+}
+use grammar::{GModelParser, Rule};
+
+/// Parses one file's text into statements. Syntax errors go to `diags`; the
+/// statements that parsed are returned either way.
+pub fn parse_file(file: FileId, text: &str, diags: &mut Diagnostics) -> Vec<Stmt> {
+    let pieces = split(file, text, diags);
+    let mut out = Vec::new();
+    parse_pieces(file, text, &pieces, diags, &mut out);
+    out
+}
+
+fn parse_pieces(file: FileId, text: &str, pieces: &[Piece], diags: &mut Diagnostics, out: &mut Vec<Stmt>) {
+    for piece in pieces {
+        match piece {
+            Piece::Statement(s, e) => {
+                if let Some(stmt) = parse_statement(file, text, *s, *e, diags) {
+                    out.push(stmt);
+                }
+            }
+            Piece::Block { header, body } => {
+                let mut inner = Vec::new();
+                parse_pieces(file, text, body, diags, &mut inner);
+                let (s, e) = *header;
+                let cx = Cx { file, base: s };
+                match GModelParser::parse(Rule::for_input, &text[s..e]) {
+                    Ok(mut pairs) => {
+                        let h = pairs.next().expect("for_input has a header");
+                        let mut it = h.into_inner();
+                        let _kw = it.next();
+                        let var = it.next().expect("loop variable").as_str().to_string();
+                        let lo = cx.int_expr(it.next().expect("lo"));
+                        let hi = cx.int_expr(it.next().expect("hi"));
+                        out.push(Stmt {
+                            kind: StmtKind::For { var, lo, hi, body: inner },
+                            span: Span::new(file, s, e),
+                            redefine: false,
+                        });
+                    }
+                    Err(err) => report_syntax(file, s, &text[s..e], err, diags),
+                }
+            }
+        }
+    }
+}
+
+fn parse_statement(file: FileId, text: &str, s: usize, e: usize, diags: &mut Diagnostics) -> Option<Stmt> {
+    let src = &text[s..e];
+    match GModelParser::parse(Rule::statement_input, src) {
+        Ok(pairs) => {
+            let cx = Cx { file, base: s };
+            let mut redefine = false;
+            let mut stmt = None;
+            for p in pairs {
+                match p.as_rule() {
+                    Rule::redefine => redefine = true,
+                    Rule::EOI => {}
+                    _ => stmt = Some(cx.stmt(p)),
+                }
+            }
+            let kind = stmt.expect("a statement parsed");
+            Some(Stmt { kind, span: Span::new(file, s, e), redefine })
+        }
+        Err(err) => {
+            report_syntax(file, s, src, err, diags);
+            None
+        }
+    }
+}
+
+/// Turns a pest error into a diagnostic with an absolute location and wording a
+/// model author can act on.
+fn report_syntax(file: FileId, base: usize, src: &str, err: pest::error::Error<Rule>, diags: &mut Diagnostics) {
+    let pos = match err.location {
+        pest::error::InputLocation::Pos(p) => p,
+        pest::error::InputLocation::Span((a, _)) => a,
+    };
+    let mut pos = pos.min(src.len());
+    while src[pos..].starts_with([' ', '\t', '\r', '\n']) {
+        pos += 1;
+    }
+    let rest = &src[pos..];
+    let found: String = if rest.is_empty() {
+        "end of statement".to_string()
+    } else {
+        let tok: String = rest.chars().take_while(|c| !c.is_whitespace()).take(12).collect();
+        format!("`{tok}`")
+    };
+    let end = (pos + rest.chars().next().map_or(0, char::len_utf8)).max(pos);
+    let mut message = match &err.variant {
+        pest::error::ErrorVariant::ParsingError { positives, .. } => {
+            let mut wanted: Vec<&str> = positives.iter().filter_map(|r| describe(*r)).collect();
+            wanted.sort_unstable();
+            wanted.dedup();
+            if pos == 0 {
+                format!("syntax error: not a statement, found {found}")
+            } else if wanted.is_empty() {
+                format!("syntax error: unexpected {found}")
+            } else {
+                format!("syntax error: expected {}, found {found}", join_or(&wanted))
+            }
+        }
+        pest::error::ErrorVariant::CustomError { message } => format!("syntax error: {message}"),
+    };
+    {
+        if let Some(hint) = autolev_hint(src) {
+            message.push_str("; ");
+            message.push_str(hint);
+        }
+    }
+    diags.error(Span::new(file, base + pos, base + end), message);
+}
+
+fn join_or(items: &[&str]) -> String {
+    match items {
+        [] => String::new(),
+        [a] => (*a).to_string(),
+        [init @ .., last] => format!("{} or {}", init.join(", "), last),
+    }
+}
+
+fn describe(rule: Rule) -> Option<&'static str> {
+    Some(match rule {
+        Rule::expr | Rule::primary | Rule::quantity | Rule::call | Rule::paren | Rule::number => "an expression",
+        Rule::name | Rule::name_lit | Rule::plain_ident => "a name",
+        Rule::vec_name => "a vector name",
+        Rule::string => "a quoted file name",
+        Rule::decl_item => "a name to declare",
+        Rule::assign_item | Rule::kwarg => "`name = value`",
+        Rule::unit | Rule::unit_atom | Rule::unit_factor => "a unit",
+        Rule::int_expr | Rule::int_lit => "an integer",
+        Rule::set_lit => "`{...}`",
+        Rule::kw_held => "`held by`",
+        Rule::kw_by => "`by`",
+        Rule::kw_variant => "`variant`",
+        Rule::EOI => "end of statement",
+        Rule::add | Rule::sub | Rule::mul | Rule::div | Rule::pow => "an operator",
+        Rule::output_item => "an output name",
+        Rule::param_name => "a parameter-set name",
+        _ => return None,
+    })
+}
+
+/// Hints for Autolev statements that have a different form here.
+fn autolev_hint(src: &str) -> Option<&'static str> {
+    let word: String = src.chars().take_while(|c| c.is_ascii_alphanumeric() || *c == '_').collect();
+    Some(match word.to_ascii_uppercase().as_str() {
+        "DEGREES" => "angles are radians inside; write degrees as `30 deg`",
+        "AUTOZ" | "SAVE" | "CODE" | "ANIMATE" | "PAUSE" => "Autolev's session commands have no equivalent; delete the line",
+        "UNITS" => "give units with values instead: `L1 = 0.2 m`",
+        "INPUT" => "give values in the declarations: `constants L1 = 0.2 m`, `coordinates Q = 10 deg`",
+        "VARIABLES" => "declare `coordinates`, `speeds`, or define a named scalar with `NAME = expr`",
+        "KANE" => "declare the unknown constraint forces with `reactions`; equations are formed automatically",
+        "ZERO" => "equations of motion are formed automatically",
+        "CONSTRAIN" => "auxiliary speeds are declared with `auxiliary`; motion constraints with `constrain NAME: expr = 0`",
+        "OUTPUT" => "write `output NAME = expr`",
+        _ => return None,
+    })
+}
+
+fn pratt() -> &'static PrattParser<Rule> {
+    static P: OnceLock<PrattParser<Rule>> = OnceLock::new();
+    P.get_or_init(|| {
+        PrattParser::new()
+            .op(Op::infix(Rule::add, Assoc::Left) | Op::infix(Rule::sub, Assoc::Left))
+            .op(Op::infix(Rule::mul, Assoc::Left) | Op::infix(Rule::div, Assoc::Left))
+            .op(Op::prefix(Rule::neg) | Op::prefix(Rule::pos))
+            .op(Op::infix(Rule::pow, Assoc::Right))
+    })
+}
+
+/// Conversion context: the file and the byte offset of the statement.
+struct Cx {
+    file: FileId,
+    base: usize,
+}
+
+impl Cx {
+    fn span(&self, p: &Pair<'_, Rule>) -> Span {
+        let s = p.as_span();
+        Span::new(self.file, self.base + s.start(), self.base + s.end())
+    }
+
+    fn stmt(&self, p: Pair<'_, Rule>) -> StmtKind {
+        let rule = p.as_rule();
+        let mut it = p.into_inner();
+        match rule {
+            Rule::include_stmt => {
+                let _kw = it.next();
+                let s = it.next().expect("string").as_str();
+                StmtKind::Include(s[1..s.len() - 1].to_string())
+            }
+            Rule::decl_stmt => {
+                let kw = it.next().expect("keyword");
+                let kind = match kw.as_str() {
+                    "newtonian" => DeclKind::Newtonian,
+                    "frames" => DeclKind::Frames,
+                    "bodies" => DeclKind::Bodies,
+                    "points" => DeclKind::Points,
+                    "particles" => DeclKind::Particles,
+                    "constants" => DeclKind::Constants,
+                    "coordinates" => DeclKind::Coordinates,
+                    "speeds" => DeclKind::Speeds,
+                    "auxiliary" => DeclKind::Auxiliary,
+                    "specified" => DeclKind::Specified,
+                    _ => DeclKind::Reactions,
+                };
+                let items = it
+                    .map(|item| {
+                        let mut parts = item.into_inner();
+                        let name = self.name(parts.next().expect("name"));
+                        let mut unit = None;
+                        let mut value = None;
+                        for part in parts {
+                            match part.as_rule() {
+                                Rule::unit => unit = Some(self.unit(part)),
+                                _ => value = Some(self.expr(part)),
+                            }
+                        }
+                        DeclItem { name, unit, value }
+                    })
+                    .collect();
+                StmtKind::Declare { kind, items }
+            }
+            Rule::mass_stmt => {
+                let _kw = it.next();
+                StmtKind::Mass(it.map(|a| self.assign(a)).collect())
+            }
+            Rule::inertia_stmt => {
+                let _kw = it.next();
+                let body = self.name(it.next().expect("body"));
+                StmtKind::Inertia { body, values: it.map(|e| self.expr(e)).collect() }
+            }
+            Rule::lock_stmt => {
+                let _kw = it.next();
+                let name = self.name(it.next().expect("name"));
+                let speed = self.expr(it.next().expect("speed"));
+                let value = self.expr(it.next().expect("value"));
+                let _held = it.next();
+                let _by = it.next();
+                let held_by = self.name(it.next().expect("input"));
+                StmtKind::Lock { name, speed, value, held_by }
+            }
+            Rule::variant_stmt => {
+                let _kw = it.next();
+                let name = self.name(it.next().expect("name"));
+                let set = it.next().expect("set");
+                StmtKind::Variant { name, locks: set.into_inner().map(|n| self.name(n)).collect() }
+            }
+            Rule::initial_stmt => {
+                let _kw = it.next();
+                let _kw2 = it.next();
+                StmtKind::InitialVariant(self.name(it.next().expect("name")))
+            }
+            Rule::output_stmt => {
+                let _kw = it.next();
+                StmtKind::Output(
+                    it.map(|item| {
+                        let mut parts = item.into_inner();
+                        let name = self.name(parts.next().expect("name"));
+                        (name, parts.next().map(|e| self.expr(e)))
+                    })
+                    .collect(),
+                )
+            }
+            Rule::param_stmt => {
+                let _kw = it.next();
+                let n = it.next().expect("set name");
+                let name_span = self.span(&n);
+                StmtKind::Parameters {
+                    name: n.as_str().to_string(),
+                    name_span,
+                    items: it.map(|a| self.assign(a)).collect(),
+                }
+            }
+            Rule::constrain_stmt => {
+                let _kw = it.next();
+                let name = self.name(it.next().expect("name"));
+                let lhs = self.expr(it.next().expect("lhs"));
+                let rhs = self.expr(it.next().expect("rhs"));
+                StmtKind::Constrain { name, lhs, rhs }
+            }
+            Rule::actuator_stmt => {
+                let _kw = it.next();
+                let name = self.name(it.next().expect("name"));
+                StmtKind::Actuator { name, args: it.map(|a| self.assign(a)).collect() }
+            }
+            Rule::command_stmt => {
+                let name = self.name(it.next().expect("command"));
+                StmtKind::Command { name, args: it.map(|a| self.arg(a)).collect() }
+            }
+            Rule::kindiff_stmt => {
+                let d = it.next().expect("derivative");
+                let (coord, order) = self.deriv(d);
+                StmtKind::Kindiff { coord, order, value: self.expr(it.next().expect("value")) }
+            }
+            Rule::vector_assign | Rule::dyadic_assign => {
+                let lhs = it.next().expect("lhs");
+                let name = self.name(lhs.into_inner().next().expect("name"));
+                let value = self.expr(it.next().expect("value"));
+                let a = Assign { name, value };
+                if rule == Rule::vector_assign { StmtKind::AssignVector(a) } else { StmtKind::AssignDyadic(a) }
+            }
+            Rule::scalar_assign => StmtKind::AssignScalar(self.assign_parts(it)),
+            r => unreachable!("statement rule {r:?}"),
+        }
+    }
+
+    fn assign(&self, p: Pair<'_, Rule>) -> Assign {
+        self.assign_parts(p.into_inner())
+    }
+
+    fn assign_parts(&self, mut it: pest::iterators::Pairs<'_, Rule>) -> Assign {
+        let name = self.name(it.next().expect("name"));
+        let value = self.expr(it.next().expect("value"));
+        Assign { name, value }
+    }
+
+    fn arg(&self, p: Pair<'_, Rule>) -> Arg {
+        match p.as_rule() {
+            Rule::kwarg => {
+                let a = self.assign(p);
+                Arg { keyword: Some(a.name), value: a.value }
+            }
+            _ => Arg { keyword: None, value: self.expr(p) },
+        }
+    }
+
+    fn name(&self, p: Pair<'_, Rule>) -> Name {
+        let span = self.span(&p);
+        let mut parts: Vec<NamePart> = Vec::new();
+        for part in p.into_inner() {
+            match part.as_rule() {
+                Rule::name_lit | Rule::name_cont => {
+                    if let Some(NamePart::Lit(s)) = parts.last_mut() {
+                        s.push_str(part.as_str());
+                    } else {
+                        parts.push(NamePart::Lit(part.as_str().to_string()));
+                    }
+                }
+                Rule::name_brace => {
+                    let bspan = self.span(&part);
+                    let mut it = part.into_inner();
+                    let lo = self.int_expr(it.next().expect("int"));
+                    let hi = it.next().map(|h| self.int_expr(h));
+                    parts.push(NamePart::Brace { lo, hi, span: bspan });
+                }
+                r => unreachable!("name part {r:?}"),
+            }
+        }
+        Name { parts, span }
+    }
+
+    fn deriv(&self, p: Pair<'_, Rule>) -> (Name, u8) {
+        let mut it = p.into_inner();
+        let name = self.name(it.next().expect("name"));
+        let primes = it.next().expect("primes").as_str().len();
+        (name, primes.min(255) as u8)
+    }
+
+    fn int_expr(&self, p: Pair<'_, Rule>) -> IntExpr {
+        match p.as_rule() {
+            Rule::int_expr => {
+                let mut it = p.into_inner();
+                let mut acc = self.int_expr(it.next().expect("term"));
+                while let Some(op) = it.next() {
+                    let rhs = self.int_expr(it.next().expect("term"));
+                    acc = if op.as_str() == "+" {
+                        IntExpr::Add(Box::new(acc), Box::new(rhs))
+                    } else {
+                        IntExpr::Sub(Box::new(acc), Box::new(rhs))
+                    };
+                }
+                acc
+            }
+            Rule::int_term => {
+                let mut it = p.into_inner();
+                let mut acc = self.int_expr(it.next().expect("atom"));
+                for rhs in it {
+                    acc = IntExpr::Mul(Box::new(acc), Box::new(self.int_expr(rhs)));
+                }
+                acc
+            }
+            Rule::int_lit => IntExpr::Lit(p.as_str().parse().unwrap_or(i64::MAX)),
+            Rule::plain_ident => IntExpr::Var(p.as_str().to_string(), self.span(&p)),
+            r => unreachable!("int rule {r:?}"),
+        }
+    }
+
+    fn unit(&self, p: Pair<'_, Rule>) -> UnitExpr {
+        let span = self.span(&p);
+        let mut factors = Vec::new();
+        let mut sign = 1;
+        for part in p.into_inner() {
+            match part.as_rule() {
+                Rule::unit_sep => sign = if part.as_str() == "/" { -1 } else { 1 },
+                Rule::unit_factor => {
+                    let mut it = part.into_inner();
+                    let atom = it.next().expect("atom").as_str().to_string();
+                    let pow: i32 = it.next().map_or(1, |e| e.as_str().parse().unwrap_or(i32::MAX));
+                    factors.push((atom, sign * pow));
+                }
+                r => unreachable!("unit part {r:?}"),
+            }
+        }
+        UnitExpr { factors, span }
+    }
+
+    fn expr(&self, p: Pair<'_, Rule>) -> Expr {
+        let span = self.span(&p);
+        let file = self.file;
+        let mut e = pratt()
+            .map_primary(|prim| self.primary(prim))
+            .map_prefix(|op, rhs| {
+                let s = self.span(&op).to(rhs.span);
+                match op.as_rule() {
+                    Rule::neg => Expr { kind: ExprKind::Neg(Box::new(rhs)), span: s },
+                    _ => Expr { kind: rhs.kind, span: s },
+                }
+            })
+            .map_infix(|lhs, op, rhs| {
+                let op = match op.as_rule() {
+                    Rule::add => BinOp::Add,
+                    Rule::sub => BinOp::Sub,
+                    Rule::mul => BinOp::Mul,
+                    Rule::div => BinOp::Div,
+                    _ => BinOp::Pow,
+                };
+                let s = Span { file, start: lhs.span.start, end: rhs.span.end };
+                Expr { kind: ExprKind::Binary(op, Box::new(lhs), Box::new(rhs)), span: s }
+            })
+            .parse(p.into_inner());
+        if matches!(e.kind, ExprKind::Binary(..) | ExprKind::Neg(..)) {
+            e.span = span;
+        }
+        e
+    }
+
+    fn primary(&self, p: Pair<'_, Rule>) -> Expr {
+        let span = self.span(&p);
+        let kind = match p.as_rule() {
+            Rule::zero_vec => ExprKind::ZeroVector,
+            Rule::quantity => {
+                let mut it = p.into_inner();
+                let num = it.next().expect("number");
+                let value: f64 = num.as_str().parse().unwrap_or(f64::NAN);
+                match it.next() {
+                    Some(u) => ExprKind::Quantity(value, self.unit(u)),
+                    None => ExprKind::Number(value),
+                }
+            }
+            Rule::call => {
+                let mut it = p.into_inner();
+                let name = self.name(it.next().expect("name"));
+                ExprKind::Call(name, it.map(|a| self.arg(a)).collect())
+            }
+            Rule::dyad_name => ExprKind::Dyadic(self.name(p.into_inner().next().expect("name"))),
+            Rule::vec_name => ExprKind::Vector(self.name(p.into_inner().next().expect("name"))),
+            Rule::deriv_name => {
+                let (n, o) = self.deriv(p);
+                ExprKind::Derivative(n, o)
+            }
+            Rule::name => ExprKind::Name(self.name(p)),
+            Rule::paren => return self.expr(p.into_inner().next().expect("inner")),
+            Rule::matrix => ExprKind::Matrix(
+                p.into_inner().map(|row| row.into_inner().map(|e| self.expr(e)).collect()).collect(),
+            ),
+            Rule::set_lit => ExprKind::Set(p.into_inner().map(|n| self.name(n)).collect()),
+            Rule::string => {
+                let s = p.as_str();
+                ExprKind::Str(s[1..s.len() - 1].to_string())
+            }
+            Rule::expr => return self.expr(p),
+            r => unreachable!("primary {r:?}"),
+        };
+        Expr { kind, span }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> (Vec<Stmt>, Diagnostics) {
+        let mut d = Diagnostics::new();
+        let s = parse_file(FileId(0), text, &mut d);
+        (s, d)
+    }
+
+    #[test]
+    fn statements_of_every_form_parse() {
+        let text = r#"
+include "base.gmodel"
+newtonian N
+frames TILT, INTAB
+bodies A, B
+constants L1 = 0.2 m, K1 = 536 N*m/rad, QT : rad = 20 deg, W = 30 rad/s*S
+speeds U{10}
+mass A = MA, B = 3.431 kg
+inertia A, IA1, IA2, IA3
+simprot(N, A, 3, QA3)
+simprot(HEAD, FACE, FACE1>, QFACE1)
+QA3' = U1
+W_A_N> = U1*N3>
+P_O_P1> = L2*A1> - 0>
+TCD3 = -K1*QD3 - U5*D
+I>> = inertia(O, A, B)
+force(P2/P2B, J1*C1> + J2*C2>)
+lock SHOULDER: U2 = U1 held by TAB3
+variant EQNS5 = {SHOULDER, WRIST}
+variant EQNS1 = {}
+initial variant EQNS5
+output HEADSPEED = dot(V_P7_N>, N1>), KE
+parameters club.flexible: K1 = 501 N*m/rad, K2 = 135 N*m/rad
+constrain LOOP: P_A_B> = 0>
+actuator TORSO(input = TNA, peak = 200 N*m, rise = 15.5 1/s)
+redefine simprot(P, A, 3, QA3)
+for i = 2:4
+  simprot(S{i-1}, S{i}, 3, Q{i})
+end
+"#;
+        let (stmts, d) = parse(text);
+        assert!(d.is_empty(), "{d:?}");
+        assert_eq!(stmts.len(), 26);
+        assert!(stmts[24].redefine);
+        match &stmts[4].kind {
+            StmtKind::Declare { kind: DeclKind::Constants, items } => {
+                assert_eq!(items.len(), 4);
+                let ExprKind::Quantity(v, u) = &items[1].value.as_ref().unwrap().kind else { panic!() };
+                assert_eq!(*v, 536.0);
+                assert_eq!(u.factors, vec![("N".into(), 1), ("m".into(), 1), ("rad".into(), -1)]);
+                // `30 rad/s*S`: the unit stops before `*S`.
+                let ExprKind::Binary(BinOp::Mul, l, _) = &items[3].value.as_ref().unwrap().kind else { panic!() };
+                assert!(matches!(l.kind, ExprKind::Quantity(30.0, _)));
+            }
+            k => panic!("{k:?}"),
+        }
+    }
+
+    #[test]
+    fn precedence_and_associativity() {
+        let (s, _) = parse("X = -a^2*b + c/d/e");
+        let StmtKind::AssignScalar(a) = &s[0].kind else { panic!() };
+        // ((-(a^2))*b) + ((c/d)/e)
+        let ExprKind::Binary(BinOp::Add, l, r) = &a.value.kind else { panic!("{:?}", a.value) };
+        assert!(matches!(&l.kind, ExprKind::Binary(BinOp::Mul, n, _) if matches!(n.kind, ExprKind::Neg(_))));
+        assert!(matches!(&r.kind, ExprKind::Binary(BinOp::Div, c, _) if matches!(c.kind, ExprKind::Binary(BinOp::Div, ..))));
+    }
+
+    #[test]
+    fn one_error_per_bad_statement_and_the_rest_still_parse() {
+        let (s, d) = parse("frames A,\nX = (1 + \nY = 2\nsimprot(N, A, 3 QA3)\nZ = 3\n");
+        assert_eq!(d.len(), 2, "{d:?}");
+        assert_eq!(s.len(), 1);
+    }
+
+    #[test]
+    fn autolev_lines_get_hints() {
+        let (_, d) = parse("DEGREES ON\n");
+        let m = &d.sorted()[0].message;
+        assert!(m.contains("write degrees as `30 deg`"), "{m}");
+    }
+}
