@@ -37,3 +37,55 @@ impl Tape {
         }
     }
 }
+
+/// A model's equations ready to evaluate without compiling: one pair of tapes
+/// per variant, plus the layout naming every slot.
+#[derive(Debug)]
+pub struct Interpreter {
+    /// Names and sizes.
+    pub layout: crate::Layout,
+    /// Variant names, in model order.
+    pub variant_names: Vec<String>,
+    /// Held inputs of each variant (input indices), in lock order.
+    pub held: Vec<Vec<u32>>,
+    /// The tapes of each variant.
+    pub tapes: Vec<crate::VariantTapes>,
+}
+
+impl Interpreter {
+    /// Derives and linearizes every variant of a model.
+    pub fn new(model: &model_dsl::Model) -> Result<Interpreter, crate::DeriveError> {
+        let eq = crate::derive(model)?;
+        Self::from_equations(&eq)
+    }
+
+    /// Linearizes already derived equations.
+    pub fn from_equations(eq: &crate::Equations) -> Result<Interpreter, crate::DeriveError> {
+        let mut tapes = Vec::with_capacity(eq.variants.len());
+        for i in 0..eq.variants.len() {
+            tapes.push(eq.tapes(i).map_err(|e| crate::DeriveError::Unsupported(e.0))?);
+        }
+        Ok(Interpreter {
+            layout: eq.layout.clone(),
+            variant_names: eq.variants.iter().map(|v| v.name.clone()).collect(),
+            held: eq.variants.iter().map(|v| v.held.clone()).collect(),
+            tapes,
+        })
+    }
+
+    /// Number of outputs of the full tape of `variant`:
+    /// `[q̇, u̇, holding, reactions, outputs]`.
+    pub fn full_len(&self, variant: usize) -> usize {
+        self.tapes[variant].full.outputs.len()
+    }
+
+    /// Evaluates everything for `variant` at the input vector
+    /// `[t, q, u, constants, inputs]` (see [`crate::Layout`]).
+    pub fn eval_full(&self, variant: usize, x: &[f64], scratch: &mut Vec<f64>, out: &mut [f64]) {
+        let t = &self.tapes[variant].full;
+        if scratch.len() < t.scratch_len() {
+            scratch.resize(t.scratch_len(), 0.0);
+        }
+        t.eval(x, scratch, out);
+    }
+}

@@ -18,4 +18,5 @@ pub mod interp;
 pub mod tape;
 
 pub use equations::{Equations, Layout, VariantTapes, derive};
+pub use interp::Interpreter;
 pub use error::DeriveError;

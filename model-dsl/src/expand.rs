@@ -35,7 +35,9 @@ fn expand_stmt(stmt: Stmt, env: &mut Env, diags: &mut Diagnostics, out: &mut Vec
             let (Some(lo), Some(hi)) = (eval(&lo, env, span, diags), eval(&hi, env, span, diags)) else {
                 return;
             };
-            if hi - lo + 1 > MAX_EXPANSION || *budget <= 0 {
+            // Checked: bounds near `i64::MAX` must not wrap around to a small count.
+            let count = hi.checked_sub(lo).and_then(|n| n.checked_add(1));
+            if count.is_none_or(|n| n > MAX_EXPANSION) || *budget <= 0 {
                 diags.error(span, format!("loop `{var} = {lo}:{hi}` is too long (at most {MAX_EXPANSION} iterations)"));
                 return;
             }
@@ -187,7 +189,10 @@ fn expand_decl_name(n: &Name, env: &Env, d: &mut Diagnostics) -> Vec<Name> {
                     d.error(*span, format!("empty range `{{{first}:{last}}}`"));
                     return Vec::new();
                 }
-                if (last - first + 1) * prefixes.len() as i64 > MAX_EXPANSION {
+                // Checked: `{0-7:9223372036854775807}` must not wrap around to a
+                // small (or negative) count and then allocate without bound.
+                let count = last.checked_sub(first).and_then(|n| n.checked_add(1));
+                if count.and_then(|n| n.checked_mul(prefixes.len() as i64)).is_none_or(|n| n > MAX_EXPANSION) {
                     d.error(*span, format!("range is too long (at most {MAX_EXPANSION} names)"));
                     return Vec::new();
                 }
@@ -211,16 +216,19 @@ fn eval(e: &IntExpr, env: &Env, span: Span, d: &mut Diagnostics) -> Option<i64> 
                 return None;
             }
         },
-        IntExpr::Add(a, b) => eval(a, env, span, d)?.checked_add(eval(b, env, span, d)?)?,
-        IntExpr::Sub(a, b) => eval(a, env, span, d)?.checked_sub(eval(b, env, span, d)?)?,
-        IntExpr::Mul(a, b) => match eval(a, env, span, d)?.checked_mul(eval(b, env, span, d)?) {
-            Some(v) => v,
-            None => {
-                d.error(span, "integer overflow");
-                return None;
-            }
-        },
+        IntExpr::Add(a, b) => overflow(eval(a, env, span, d)?.checked_add(eval(b, env, span, d)?), span, d)?,
+        IntExpr::Sub(a, b) => overflow(eval(a, env, span, d)?.checked_sub(eval(b, env, span, d)?), span, d)?,
+        IntExpr::Mul(a, b) => overflow(eval(a, env, span, d)?.checked_mul(eval(b, env, span, d)?), span, d)?,
     })
+}
+
+/// Reports an overflowed integer operation. Every overflow gets an error: a
+/// silent `None` would drop the loop or the name without telling anyone.
+fn overflow(v: Option<i64>, span: Span, d: &mut Diagnostics) -> Option<i64> {
+    if v.is_none() {
+        d.error(span, "integer overflow");
+    }
+    v
 }
 
 #[cfg(test)]

@@ -155,6 +155,11 @@ impl Checker<'_> {
             if let Some(f) = self.frame_named(n.as_str()) {
                 return Some(f);
             }
+            if !self.scope.contains_key(n.as_str()) && !self.scalar_defs.contains_key(n.as_str()) {
+                let hint = self.did_you_mean(n.as_str(), |e| matches!(e, Entity::Frame(_) | Entity::Newtonian(_) | Entity::Body(_)));
+                self.error(n.span, format!("unknown frame `{}`{hint}", n.as_str()));
+                return None;
+            }
         }
         match self.lower(e)? {
             Value::Frame(f) => Some(f),
@@ -171,6 +176,11 @@ impl Checker<'_> {
             }
             if let Some((Entity::Body(b), _)) = self.geo.get(n.as_str()) {
                 return Some(self.model.bodies[b.index()].mass_center);
+            }
+            if !self.scope.contains_key(n.as_str()) && !self.scalar_defs.contains_key(n.as_str()) {
+                let hint = self.did_you_mean(n.as_str(), |e| matches!(e, Entity::Point(_) | Entity::Body(_)));
+                self.error(n.span, format!("unknown point `{}`{hint}", n.as_str()));
+                return None;
             }
         }
         match self.lower(e)? {

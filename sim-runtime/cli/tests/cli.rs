@@ -1,0 +1,118 @@
+//! End-to-end tests of the `gsim` binary: exit codes, the located error
+//! format, STATE JSON handling and EVAL JSON keys (CONTRACT.md).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn gsim(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_gsim")).args(args).output().expect("gsim runs");
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
+}
+
+fn models() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models")
+}
+
+fn model(name: &str) -> String {
+    models().join(name).display().to_string()
+}
+
+fn scratch(name: &str, text: &str) -> String {
+    let dir = std::env::temp_dir().join(format!("gsim-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
+
+#[test]
+fn check_summarises_the_reference_model() {
+    let (code, out, err) = gsim(&["check", &model("golfer6.gmodel")]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("coordinates   10: QA3 QB3 QB1 QC3 QD3 QD2 QE3 QE2 QF3 QF2"), "{out}");
+    assert!(out.contains("speeds        10: U1 U2 U3 U4 U5 U6 U7 U8 U9 U10"), "{out}");
+    assert!(out.contains("inputs         4: TNA TAB3 TAB1 TBC3"), "{out}");
+    for v in ["EQNS1", "EQNS2", "EQNS3", "EQNS4", "EQNS5", "EQNS6"] {
+        assert!(out.contains(v), "{v} missing from {out}");
+    }
+    for o in ["HEADSPEED", "LEAD", "DROOP", "ELEV", "DEV", "KE", "PE"] {
+        assert!(out.contains(o), "{o} missing from {out}");
+    }
+}
+
+#[test]
+fn check_reports_every_error_located() {
+    let p = scratch("bad.gmodel", "newtonian N\nframes TILT\nsimprot(N, TLT, 1, 20 deg)\nconstants K = 3 kg + 2 m\n");
+    let (code, _, err) = gsim(&["check", &p]);
+    assert_eq!(code, 1);
+    assert!(err.contains(&format!("{p}:3:12: error: unknown frame `TLT`; did you mean `TILT`?")), "{err}");
+    assert!(err.contains("3 | simprot(N, TLT, 1, 20 deg)"), "{err}");
+    assert!(err.contains(&format!("{p}:4:")), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn missing_file_is_a_plain_error() {
+    let (code, _, err) = gsim(&["check", "/nonexistent/x.gmodel"]);
+    assert_eq!(code, 1);
+    assert!(err.starts_with("error: cannot read /nonexistent/x.gmodel"), "{err}");
+}
+
+#[test]
+fn eval_prints_eval_json() {
+    let (code, out, err) = gsim(&["eval", &model("golfer6.gmodel"), "--variant", "EQNS5"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["variant"], "EQNS5");
+    assert_eq!(v["udot"].as_object().unwrap().len(), 10);
+    assert_eq!(v["qdot"].as_object().unwrap().len(), 10);
+    let holding: Vec<&String> = v["holding"].as_object().unwrap().keys().collect();
+    assert_eq!(holding, ["TAB3", "TBC3"]);
+    // The shoulder lock: U2' = U1', the wrist: U4' = 0.
+    assert_eq!(v["udot"]["U2"], v["udot"]["U1"]);
+    assert_eq!(v["udot"]["U4"], 0.0);
+    for o in ["HEADSPEED", "LEAD", "DROOP", "ELEV", "DEV", "KE", "PE"] {
+        assert!(v["outputs"][o].is_number(), "{o}");
+    }
+    let (_, free, _) = gsim(&["eval", &model("golfer6.gmodel")]);
+    let f: serde_json::Value = serde_json::from_str(&free).unwrap();
+    assert_eq!(f["variant"], "EQNS1");
+    assert!(f["holding"].as_object().unwrap().is_empty());
+}
+
+#[test]
+fn eval_reads_a_state_and_rejects_what_does_not_fit() {
+    let q = r#""QA3": 4.71, "QB3": 1.9, "QB1": 0.1, "QC3": -1.9, "QD3": 0.01, "QD2": 0.0, "QE3": 0.0, "QE2": 0.0, "QF3": 0.0, "QF2": 0.0"#;
+    let u = r#""U1": -5, "U2": -5, "U3": 0, "U4": 0, "U5": 0, "U6": 0, "U7": 0, "U8": 0, "U9": 0, "U10": 0"#;
+    let good = scratch("s.json", &format!(r#"{{"t": 0.1, "q": {{{q}}}, "u": {{{u}}}, "constants": {{"K1": 501}}, "inputs": {{"TNA": 10}}}}"#));
+    let (code, out, err) = gsim(&["eval", &model("golfer6.gmodel"), "--state", &good]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    // TCD3 = -K1*QD3 - D*U5 with the overridden K1.
+    assert!((v["outputs"]["TCD3"].as_f64().unwrap() + 501.0 * 0.01).abs() < 1e-12, "{out}");
+    // A held input given in a locked variant.
+    let (code, _, err) = gsim(&["eval", &model("golfer6.gmodel"), "--state", &good, "--variant", "EQNS5"]);
+    assert_eq!(code, 0, "{err}");
+    let held = scratch("h.json", &format!(r#"{{"q": {{{q}}}, "u": {{{u}}}, "inputs": {{"TAB3": 1}}}}"#));
+    let (code, _, err) = gsim(&["eval", &model("golfer6.gmodel"), "--state", &held, "--variant", "EQNS5"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("error: `TAB3` holds a lock in variant `EQNS5`"), "{err}");
+    // Unknown and missing names.
+    let bad = scratch("b.json", &format!(r#"{{"q": {{{q}}}, "u": {{"U1": 1}}, "constants": {{"K9": 1}}}}"#));
+    let (code, _, err) = gsim(&["eval", &model("golfer6.gmodel"), "--state", &bad]);
+    assert_eq!(code, 1);
+    assert!(err.contains("missing speeds U2, U3"), "{err}");
+    assert!(err.contains("unknown constant `K9`; did you mean `K1`?"), "{err}");
+    let (code, _, err) = gsim(&["eval", &model("golfer6.gmodel"), "--variant", "EQNS7"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("unknown variant `EQNS7`"), "{err}");
+}
+
+#[test]
+fn every_command_has_help() {
+    for cmd in [vec!["--help"], vec!["check", "--help"], vec!["eval", "--help"]] {
+        let (code, out, _) = gsim(&cmd);
+        assert_eq!(code, 0);
+        assert!(out.contains("Usage"), "{out}");
+    }
+}

@@ -1,0 +1,6 @@
+//! The simulation runtime: integrators with dense output and event location,
+//! muscle torque generators, constraint-variant switching, swing metrics and
+//! optimisers, for any model that implements the `System` trait.
+
+pub mod integrate;
+pub mod optimize;

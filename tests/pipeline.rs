@@ -1,0 +1,108 @@
+//! The whole pipeline on the bundled models: every model checks and derives;
+//! locked variants against the free model; given against derived kinematics.
+
+use gsim_tests::*;
+use codegen::Interpreter;
+
+#[test]
+fn every_bundled_model_checks_and_derives() {
+    for path in model_files() {
+        let m = compile_text(&path, None);
+        let interp = Interpreter::new(&m).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let mut r = rng(1);
+        for v in 0..interp.variant_names.len() {
+            let x = random_inputs(&interp, &mut r);
+            let e = eval(&interp, v, &x);
+            assert!(e.udot.iter().all(|x| x.is_finite()), "{}: {} not finite", path.display(), interp.variant_names[v]);
+        }
+    }
+}
+
+/// The holding torques a locked variant reports, fed as inputs to the free
+/// variant at the same state, give accelerations that satisfy the locks and
+/// equal the locked variant's.
+#[test]
+fn locked_variants_agree_with_the_free_model_driven_by_their_holding_torques() {
+    let m = model("golfer6.gmodel");
+    let interp = Interpreter::new(&m).unwrap();
+    let free = interp.variant_names.iter().position(|n| n == "EQNS1").unwrap();
+    let mut r = rng(7);
+    for (vi, v) in m.variants.iter().enumerate() {
+        if v.locks.is_empty() {
+            continue;
+        }
+        for _ in 0..50 {
+            let mut x = random_inputs(&interp, &mut r);
+            // The state the lock implies: U2 = U1 for the shoulder, U3 = U4 = 0 for the others.
+            for l in &v.locks {
+                let lock = &m.locks[l.index()];
+                let dep = speed_slot(&interp, &m.speeds[lock.speed.index()].name);
+                x[dep] = match m.locks[l.index()].name.as_str() {
+                    "SHOULDER" => x[speed_slot(&interp, "U1")],
+                    _ => 0.0,
+                };
+                x[input_slot(&interp, &m.inputs[lock.held_by.index()].name)] = 0.0;
+            }
+            let locked = eval(&interp, vi, &x);
+            let mut xf = x.clone();
+            for (k, l) in v.locks.iter().enumerate() {
+                let lock = &m.locks[l.index()];
+                xf[input_slot(&interp, &m.inputs[lock.held_by.index()].name)] = locked.holding[k];
+            }
+            let freed = eval(&interp, free, &xf);
+            let d = rel_diff(&locked.udot, &freed.udot);
+            assert!(d < 1e-10, "{}: free model with holding torques differs by {d:e}", v.name);
+            let u = |name: &str, e: &Eval| e.udot[interp.layout.speeds.iter().position(|n| n == name).unwrap()];
+            let scale = freed.udot.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+            for l in &v.locks {
+                let lock = &m.locks[l.index()];
+                let dep = u(&m.speeds[lock.speed.index()].name, &freed);
+                let implied = if lock.name == "SHOULDER" { u("U1", &freed) } else { 0.0 };
+                assert!((dep - implied).abs() <= 1e-10 * scale, "{}: lock {} violated: {dep} vs {implied}", v.name, lock.name);
+            }
+            assert!(locked.outputs.iter().zip(&freed.outputs).all(|(a, b)| (a - b).abs() <= 1e-9 * (1.0 + a.abs())), "{}: outputs differ", v.name);
+        }
+    }
+}
+
+/// Writing velocities out explicitly (`V_P_N> = V_Q_N> + dt(P_Q_P>, N)`) or dropping
+/// the given angular velocities (deriving them from the rotations) gives the
+/// same equations.
+#[test]
+fn given_and_derived_kinematics_give_the_same_equations() {
+    let path = models_dir().join("golfer6.gmodel");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let base = compile_text(&path, None);
+    let mut explicit = text.clone();
+    // Each point's velocity from its parent's (so the grip slip U13-U15,
+    // given at P2B, still reaches the club's points).
+    for p in &base.points {
+        if let (None, Some((parent, _))) = (&p.velocity, &p.position) {
+            let q = &base.points[parent.index()].name;
+            explicit.push_str(&format!("V_{0}_N> = V_{1}_N> + dt(P_{1}_{0}>, N)\n", p.name, q));
+        }
+    }
+    // Derived angular velocities: drop the given ones, except W_C_B (it
+    // carries the auxiliary speeds that expose the grip torques).
+    let derived: String = text
+        .lines()
+        .filter(|l| !(l.starts_with("W_") && !l.starts_with("W_C_B>")))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let a = Interpreter::new(&base).unwrap();
+    let b = Interpreter::new(&compile_text(&path, Some(&explicit))).unwrap();
+    let c = Interpreter::new(&compile_text(&path, Some(&derived))).unwrap();
+    let mut r = rng(11);
+    for v in 0..a.variant_names.len() {
+        for _ in 0..20 {
+            let x = random_inputs(&a, &mut r);
+            let (ea, eb, ec) = (eval(&a, v, &x), eval(&b, v, &x), eval(&c, v, &x));
+            for (name, other) in [("explicit velocities", &eb), ("derived angular velocities", &ec)] {
+                assert!(rel_diff(&ea.udot, &other.udot) < 1e-12, "{name}: u' differ");
+                assert!(rel_diff(&ea.holding, &other.holding) < 1e-12, "{name}: holding differ");
+                assert!(rel_diff(&ea.reactions, &other.reactions) < 1e-11, "{name}: reactions differ");
+                assert!(rel_diff(&ea.outputs, &other.outputs) < 1e-11, "{name}: outputs differ");
+            }
+        }
+    }
+}
