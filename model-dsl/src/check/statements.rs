@@ -1,6 +1,6 @@
 //! Pass 2: each statement that survived `redefine`, resolved into the model.
 
-use super::declare::VectorTarget;
+use super::declare::{Key, VectorTarget};
 use super::lower::{Value, literal_number};
 use super::{Checker, DefState, Entity};
 use crate::ast::{self, Arg, ExprKind, StmtKind};
@@ -64,7 +64,13 @@ impl Checker<'_> {
         self.model.locks = Vec::with_capacity(self.lock_names.len());
         for &i in &self.live.clone() {
             let stmt = &self.stmts[i];
+            let before = self.diags.len();
             self.statement(stmt);
+            // `mass A = .., B = ..` is recorded item by item (in `statement`).
+            if self.diags.len() > before && !matches!(stmt.kind, StmtKind::Mass(_)) {
+                let keys = self.keys(stmt);
+                self.failed.extend(keys);
+            }
         }
         // Lower named definitions nobody used, so their errors are reported too.
         let mut names: Vec<(Span, String, u8)> = Vec::new();
@@ -106,7 +112,11 @@ impl Checker<'_> {
             StmtKind::Include(_) | StmtKind::For { .. } | StmtKind::Declare { .. } => {}
             StmtKind::Mass(items) => {
                 for a in items {
+                    let before = self.diags.len();
                     self.mass(a);
+                    if self.diags.len() > before {
+                        self.failed.insert(Key::Mass(a.name.as_str().to_string()));
+                    }
                 }
             }
             StmtKind::Inertia { body, values } => self.inertia(body, values, stmt.span),
@@ -414,9 +424,14 @@ impl Checker<'_> {
                     self.error(speed.span, "an auxiliary speed is always zero; locks hold real speeds");
                     None
                 }
-                _ => {
+                other => {
                     let hint = self.did_you_mean(n.as_str(), |e| matches!(e, Entity::Speed(_)));
-                    self.error(speed.span, format!("the left side of a lock must be a speed, found `{}`{hint}", n.as_str()));
+                    // A name that is nothing at all is most likely a typo.
+                    let found = match other {
+                        None if !self.scalar_defs.contains_key(n.as_str()) => format!("unknown speed `{}`", n.as_str()),
+                        _ => format!("the left side of a lock must be a speed, found `{}`", n.as_str()),
+                    };
+                    self.error(speed.span, format!("{found}{hint}"));
                     None
                 }
             },
@@ -587,7 +602,7 @@ impl Checker<'_> {
         let (Some(l), Some(r)) = (l, r) else { return };
         let residuals = match (l, r) {
             (Value::Scalar(a, da), Value::Scalar(b, db)) => {
-                if da != db {
+                if da != db && !super::lower::is_zero_literal(lhs) && !super::lower::is_zero_literal(rhs) {
                     return self.error(span, format!("units don't match: {da} and {db}"));
                 }
                 vec![Expr::Sub(Box::new(a), Box::new(b))]
