@@ -2,10 +2,11 @@
 //! names and sizes a runtime needs.
 
 use crate::error::DeriveError;
-use crate::expr::{Arena, ExprId, Sym};
+use crate::expr::{Arena, Sym};
 use crate::kane::free_equations;
 use crate::kin::Kin;
 use crate::tape::{InputSlots, Tape, TapeError};
+use crate::program::Program;
 use crate::variants::{VariantProgram, variant_programs};
 use model_dsl::Model;
 
@@ -61,8 +62,11 @@ pub struct Equations {
     pub layout: Layout,
     /// One program per variant, in model order.
     pub variants: Vec<VariantProgram>,
-    /// Actuator velocity expressions (state functions), per actuator.
-    pub actuator_velocity: Vec<ExprId>,
+    /// `[actuator velocities, lock values, actuator parameters (peak, vmax,
+    /// rise, shape) per actuator]`, see [`gsim_system::AuxLayout`].
+    pub aux: Program,
+    /// What the runtime needs to know of the model.
+    pub info: gsim_system::ModelInfo,
 }
 
 impl std::fmt::Debug for Equations {
@@ -80,10 +84,19 @@ pub fn derive(model: &Model) -> Result<Equations, DeriveError> {
         let e = k.scalar(&o.expr)?;
         outputs.push(k.motion(e));
     }
-    let mut actuator_velocity = Vec::new();
+    let mut aux = Vec::new();
     for a in &model.actuators {
         let e = k.scalar(&a.velocity)?;
-        actuator_velocity.push(k.motion(e));
+        aux.push(k.motion(e));
+    }
+    for l in &model.locks {
+        let e = k.scalar(&l.value)?;
+        aux.push(e);
+    }
+    for a in &model.actuators {
+        for p in [&a.peak, &a.vmax, &a.rise, &a.shape] {
+            aux.push(k.scalar(p)?);
+        }
     }
     let variants = variant_programs(&mut k, &free, &outputs)?;
     let layout = Layout {
@@ -96,7 +109,54 @@ pub fn derive(model: &Model) -> Result<Equations, DeriveError> {
         reactions: model.reactions.iter().map(|r| r.name.clone()).collect(),
         outputs: model.outputs.iter().map(|o| o.name.clone()).collect(),
     };
-    Ok(Equations { arena: k.ar, layout, variants, actuator_velocity })
+    let info = model_info(model, &layout);
+    Ok(Equations { arena: k.ar, layout, variants, aux: Program { bindings: Vec::new(), outputs: aux }, info })
+}
+
+/// The runtime's view of a model.
+fn model_info(m: &Model, l: &Layout) -> gsim_system::ModelInfo {
+    use gsim_system::*;
+    let state_speed = |s: u32| l.speed_index.iter().position(|&x| x == s).expect("locks hold real speeds");
+    ModelInfo {
+        name: m.name.clone(),
+        coordinates: l.coordinates.clone(),
+        speeds: l.speeds.clone(),
+        constants: l.constants.iter().map(|(n, _)| n.clone()).collect(),
+        constant_defaults: l.constants.iter().map(|(_, v)| *v).collect(),
+        inputs: l.inputs.iter().map(|(n, _)| n.clone()).collect(),
+        input_defaults: l.inputs.iter().map(|(_, v)| *v).collect(),
+        reactions: l.reactions.clone(),
+        outputs: l.outputs.clone(),
+        locks: m
+            .locks
+            .iter()
+            .map(|k| LockInfo { name: k.name.clone(), speed: state_speed(k.speed.0), held_by: k.held_by.index() })
+            .collect(),
+        variants: m
+            .variants
+            .iter()
+            .map(|v| VariantInfo { name: v.name.clone(), locks: v.locks.iter().map(|x| x.index()).collect() })
+            .collect(),
+        initial_variant: m.initial_variant.index(),
+        initial_q: m.coordinates.iter().map(|c| c.initial).collect(),
+        initial_u: l.speed_index.iter().map(|&i| m.speeds[i as usize].initial).collect(),
+        actuators: m
+            .actuators
+            .iter()
+            .map(|a| ActuatorInfo {
+                name: a.name.clone(),
+                input: a.input.index(),
+                direction: a.direction,
+                cutoff: a.cutoff,
+                has_duration: a.has_duration,
+            })
+            .collect(),
+        parameter_sets: m
+            .parameter_sets
+            .iter()
+            .map(|p| ParameterSetInfo { name: p.name.clone(), values: p.values.iter().map(|(c, v)| (c.index(), *v)).collect() })
+            .collect(),
+    }
 }
 
 /// The two tapes of one variant.
@@ -109,6 +169,11 @@ pub struct VariantTapes {
 }
 
 impl Equations {
+    /// Linearizes the auxiliary program.
+    pub fn aux_tape(&self) -> Result<Tape, TapeError> {
+        Tape::build(&self.arena, &self.aux, self.aux.outputs.len(), &self.layout, self.layout.n_inputs())
+    }
+
     /// Linearizes one variant.
     pub fn tapes(&self, variant: usize) -> Result<VariantTapes, TapeError> {
         let v = &self.variants[variant];

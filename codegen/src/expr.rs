@@ -114,7 +114,7 @@ impl F1 {
             F1::Log => x.ln(),
             F1::Sqrt => x.sqrt(),
             F1::Abs => x.abs(),
-            F1::Sign => sign(x),
+            F1::Sign => gsim_system::sign(x),
         }
     }
 
@@ -133,17 +133,6 @@ impl F1 {
             F1::Abs => "abs",
             F1::Sign => "sign",
         }
-    }
-}
-
-/// `sign` as the language defines it: 0 at 0 (unlike `f64::signum`).
-pub fn sign(x: f64) -> f64 {
-    if x > 0.0 {
-        1.0
-    } else if x < 0.0 {
-        -1.0
-    } else {
-        0.0
     }
 }
 
@@ -503,7 +492,7 @@ impl Arena {
     /// The `k`-th smallest eigenvalue (0-based) of a symmetric 3×3 matrix.
     pub fn eig3(&mut self, k: u8, m: [ExprId; 6]) -> ExprId {
         if let Some(v) = m.iter().map(|&x| self.as_num(x)).collect::<Option<Vec<f64>>>() {
-            let e = model_dsl::sym3_eigenvalues([[v[0], v[3], v[5]], [v[3], v[1], v[4]], [v[5], v[4], v[2]]]);
+            let e = gsim_system::sym3_eigenvalues([[v[0], v[3], v[5]], [v[3], v[1], v[4]], [v[5], v[4], v[2]]]);
             return self.num(e[k as usize]);
         }
         self.intern(Node::Eig3(k, m))
@@ -683,7 +672,7 @@ impl Arena {
                 Node::Atan2(y, x) => v[y.index()].atan2(v[x.index()]),
                 Node::Eig3(k, m) => {
                     let x = m.map(|e| v[e.index()]);
-                    model_dsl::sym3_eigenvalues([[x[0], x[3], x[5]], [x[3], x[1], x[4]], [x[5], x[4], x[2]]])[*k as usize]
+                    gsim_system::sym3_eigenvalues([[x[0], x[3], x[5]], [x[3], x[1], x[4]], [x[5], x[4], x[2]]])[*k as usize]
                 }
             };
         }
@@ -717,7 +706,7 @@ impl Arena {
             Node::Atan2(y, x) => self.eval(*y, env, memo).atan2(self.eval(*x, env, memo)),
             Node::Eig3(k, m) => {
                 let x: Vec<f64> = m.iter().map(|&e| self.eval(e, env, memo)).collect();
-                model_dsl::sym3_eigenvalues([[x[0], x[3], x[5]], [x[3], x[1], x[4]], [x[5], x[4], x[2]]])[*k as usize]
+                gsim_system::sym3_eigenvalues([[x[0], x[3], x[5]], [x[3], x[1], x[4]], [x[5], x[4], x[2]]])[*k as usize]
             }
         };
         memo.insert(e, v);

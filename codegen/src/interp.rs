@@ -21,13 +21,13 @@ impl Tape {
                 Op::Mul(a, b) => regs[a as usize] * regs[b as usize],
                 Op::Div(a, b) => regs[a as usize] / regs[b as usize],
                 Op::Neg(a) => -regs[a as usize],
-                Op::Powi(a, n) => regs[a as usize].powi(n),
+                Op::Powi(a, n) => gsim_system::powi(regs[a as usize], n),
                 Op::Pow(a, b) => regs[a as usize].powf(regs[b as usize]),
                 Op::F1(f, a) => f.apply(regs[a as usize]),
                 Op::Atan2(y, x) => regs[y as usize].atan2(regs[x as usize]),
                 Op::Eig3(k, m) => {
                     let x = m.map(|r| regs[r as usize]);
-                    model_dsl::sym3_eigenvalues([[x[0], x[3], x[5]], [x[3], x[1], x[4]], [x[5], x[4], x[2]]])[k as usize]
+                    gsim_system::sym3_eigenvalues([[x[0], x[3], x[5]], [x[3], x[1], x[4]], [x[5], x[4], x[2]]])[k as usize]
                 }
             };
             regs[i] = v;
@@ -39,10 +39,11 @@ impl Tape {
 }
 
 /// A model's equations ready to evaluate without compiling: one pair of tapes
-/// per variant, plus the layout naming every slot.
+/// per variant and the auxiliary tape, behind the [`gsim_system::System`]
+/// trait like compiled code.
 #[derive(Debug)]
 pub struct Interpreter {
-    /// Names and sizes.
+    /// Names and sizes of the tape slots.
     pub layout: crate::Layout,
     /// Variant names, in model order.
     pub variant_names: Vec<String>,
@@ -50,6 +51,10 @@ pub struct Interpreter {
     pub held: Vec<Vec<u32>>,
     /// The tapes of each variant.
     pub tapes: Vec<crate::VariantTapes>,
+    /// The auxiliary tape.
+    pub aux: Tape,
+    info: gsim_system::ModelInfo,
+    scratch: usize,
 }
 
 impl Interpreter {
@@ -61,15 +66,21 @@ impl Interpreter {
 
     /// Linearizes already derived equations.
     pub fn from_equations(eq: &crate::Equations) -> Result<Interpreter, crate::DeriveError> {
+        let err = |e: crate::tape::TapeError| crate::DeriveError::Unsupported(e.0);
         let mut tapes = Vec::with_capacity(eq.variants.len());
         for i in 0..eq.variants.len() {
-            tapes.push(eq.tapes(i).map_err(|e| crate::DeriveError::Unsupported(e.0))?);
+            tapes.push(eq.tapes(i).map_err(err)?);
         }
+        let aux = eq.aux_tape().map_err(err)?;
+        let scratch = tapes.iter().map(|t| t.full.scratch_len()).chain([aux.scratch_len()]).max().unwrap_or(0);
         Ok(Interpreter {
             layout: eq.layout.clone(),
             variant_names: eq.variants.iter().map(|v| v.name.clone()).collect(),
             held: eq.variants.iter().map(|v| v.held.clone()).collect(),
             tapes,
+            aux,
+            info: eq.info.clone(),
+            scratch,
         })
     }
 
@@ -87,5 +98,31 @@ impl Interpreter {
             scratch.resize(t.scratch_len(), 0.0);
         }
         t.eval(x, scratch, out);
+    }
+}
+
+impl gsim_system::System for Interpreter {
+    fn info(&self) -> &gsim_system::ModelInfo {
+        &self.info
+    }
+
+    fn scratch_len(&self) -> usize {
+        self.scratch
+    }
+
+    fn rhs(&self, variant: usize, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
+        self.tapes[variant].rhs.eval(x, &mut scratch.0, out);
+    }
+
+    fn full(&self, variant: usize, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
+        self.tapes[variant].full.eval(x, &mut scratch.0, out);
+    }
+
+    fn aux(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
+        self.aux.eval(x, &mut scratch.0, out);
+    }
+
+    fn backend(&self) -> &'static str {
+        "interpreted"
     }
 }

@@ -20,3 +20,7 @@ pub mod tape;
 pub use equations::{Equations, Layout, VariantTapes, derive};
 pub use interp::Interpreter;
 pub use error::DeriveError;
+pub mod emit;
+pub mod generate;
+
+pub use generate::{GenerateError, Generated, build_rs, generate};

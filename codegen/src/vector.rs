@@ -195,8 +195,26 @@ impl Frames {
         out
     }
 
-    /// `u · v`.
+    /// `u · v`. With parts in several frames, each part is expressed once in
+    /// the basis that needs the fewest conversions (instead of converting
+    /// every pair of parts).
     pub fn dot(&mut self, ar: &mut Arena, u: &Vector, v: &Vector) -> ExprId {
+        if u.terms.len() + v.terms.len() > 3 {
+            let frames: Vec<FrameId> = u.terms.iter().chain(&v.terms).map(|(f, _)| *f).collect();
+            let cost = |target: FrameId| -> usize {
+                u.terms
+                    .iter()
+                    .chain(&v.terms)
+                    .filter(|(f, _)| *f != target)
+                    .map(|(_, c)| c.iter().filter(|&&x| !ar.is_zero(x)).count())
+                    .sum()
+            };
+            let best = frames.iter().copied().min_by_key(|&f| (cost(f), f)).expect("non-empty");
+            let a = self.express(ar, u, best);
+            let b = self.express(ar, v, best);
+            let p: Vec<ExprId> = (0..3).map(|k| ar.mul(a[k], b[k])).collect();
+            return ar.sum(p);
+        }
         let mut parts = Vec::new();
         for (fu, cu) in &u.terms {
             for (fv, cv) in &v.terms {

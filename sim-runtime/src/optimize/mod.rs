@@ -1,1 +1,127 @@
-//! Optimisers (being written).
+//! Population-based optimisers for the swing controls, behind one ask/tell
+//! interface, and a [`Runner`] that drives them.
+//!
+//! The objective of the project is the horizontal clubhead speed at impact of
+//! a simulated downswing (minus penalties) as a function of 4 to 8 muscle
+//! onset/duration times. One evaluation is a whole simulation, so the methods
+//! here are population based: every generation the optimiser is *asked* for a
+//! batch of candidate control vectors, the [`Runner`] evaluates the batch in
+//! parallel with rayon and *tells* the optimiser the scores. Two methods are
+//! provided:
+//!
+//! * [`GeneticAlgorithm`]: the genetic algorithm of the
+//!   thesis (Appendix D), transcribed exactly, generalised to any number of
+//!   genes.
+//! * [`Cmaes`]: Hansen's (μ/μ_w, λ) CMA-ES with box bounds and
+//!   IPOP restarts (the population doubles at each restart).
+//!
+//! Conventions shared by everything in this module:
+//!
+//! * **Direction.** The [`Runner`] maximises by default (the clubhead speed);
+//!   [`Direction::Minimize`] turns it into a minimiser. Optimisers themselves
+//!   only ever see *scores*, where higher is better.
+//! * **Failures.** A failed evaluation (the objective returned `None`, an
+//!   `Err`, a non-finite value, or panicked) is scored as the worst possible
+//!   value, `f64::NEG_INFINITY` as a score (−∞ when maximising, +∞ when
+//!   minimising). Failures never abort a run; they are counted in the report.
+//! * **Determinism.** Every random draw comes from a fresh generator derived
+//!   from (master seed, generation, purpose, index), see [`random`]; nothing
+//!   random is carried from one generation to the next. Results are therefore
+//!   bit-identical whatever the number of rayon threads, and a run resumed
+//!   from a checkpoint needs no generator state.
+//! * **Checkpoints.** The runner can write the complete state after every
+//!   generation (atomically) and [`Runner::resume`] continues such a run with
+//!   exactly the result of an uninterrupted one. Floats in checkpoints are
+//!   written as strings holding Rust's shortest round-trip representation,
+//!   because serde_json's default float parser is not correctly rounded.
+
+pub mod bounds;
+pub mod cmaes;
+mod eigen;
+mod exact;
+pub mod ga;
+pub mod random;
+pub mod runner;
+
+use serde::{Deserialize, Serialize};
+
+pub use bounds::{Bounds, ConfigError};
+pub use cmaes::{Cmaes, CmaesConfig, RestartMean, RunSummary, StrategyParameters};
+pub use ga::{GaConfig, GeneticAlgorithm};
+pub use runner::{
+    Best, GenerationRecord, Limits, ObjectiveValue, OptimizeError, Progress, Report, Runner,
+    StopReason,
+};
+
+/// The ask/tell interface shared by the optimisers.
+///
+/// A generation is one call to [`ask`](Optimizer::ask) followed by one call to
+/// [`tell`](Optimizer::tell) with the scores of exactly the candidates `ask`
+/// returned, in the same order. Scores follow the *higher is better*
+/// convention, and a failed evaluation is scored `f64::NEG_INFINITY`; the
+/// [`Runner`] takes care of both (and of the sign when minimising).
+///
+/// Implementations must make `ask` a pure function of the state (it may be
+/// called, and its answer discarded, without changing the run), and must take
+/// all their randomness from [`random::stream`] keyed by their seed and their
+/// generation counter, so that results do not depend on thread counts and so
+/// that the serialised state is enough to resume a run.
+pub trait Optimizer {
+    /// Number of decision variables of each candidate.
+    fn dimension(&self) -> usize;
+
+    /// The candidates of the next generation. Calling it again without
+    /// [`tell`](Optimizer::tell) returns the same candidates.
+    fn ask(&self) -> Vec<Vec<f64>>;
+
+    /// Feeds back the scores (higher is better, `f64::NEG_INFINITY` for a
+    /// failure) of the candidates returned by [`ask`](Optimizer::ask), in the
+    /// same order, and advances the optimiser by one generation.
+    ///
+    /// # Panics
+    ///
+    /// May panic if `candidates` or `scores` do not match the last `ask`.
+    fn tell(&mut self, candidates: &[Vec<f64>], scores: &[f64]);
+
+    /// `Some(reason)` once the method has nothing more to do (the thesis GA
+    /// after its last scheduled generation, CMA-ES after its last restart).
+    fn finished(&self) -> Option<String>;
+}
+
+/// Whether the [`Runner`] maximises (the default: clubhead speed) or
+/// minimises the objective.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Direction {
+    /// Higher objective values are better; failures count as −∞.
+    #[default]
+    Maximize,
+    /// Lower objective values are better; failures count as +∞.
+    Minimize,
+}
+
+impl Direction {
+    /// The score (higher is better) of an objective value.
+    pub fn score(self, objective: f64) -> f64 {
+        match self {
+            Direction::Maximize => objective,
+            Direction::Minimize => -objective,
+        }
+    }
+
+    /// The objective value that has the given score (the inverse of
+    /// [`score`](Direction::score)).
+    pub fn objective(self, score: f64) -> f64 {
+        self.score(score)
+    }
+
+    /// The objective value a failed evaluation stands for: −∞ when
+    /// maximising, +∞ when minimising.
+    pub fn worst(self) -> f64 {
+        self.objective(f64::NEG_INFINITY)
+    }
+
+    /// Whether objective value `a` is strictly better than `b`.
+    pub fn is_better(self, a: f64, b: f64) -> bool {
+        self.score(a) > self.score(b)
+    }
+}

@@ -1,0 +1,1258 @@
+//! Hansen's (μ/μ_w, λ) CMA-ES with box bounds and IPOP restarts, as an
+//! ask/tell optimiser.
+//!
+//! The thesis's GA needs hundreds of thousands of simulations; CMA-ES is the
+//! standard modern alternative for a handful of continuous controls with an
+//! expensive, possibly rugged objective. This is the textbook algorithm of
+//! N. Hansen, "The CMA Evolution Strategy: A Tutorial" (arXiv:1604.00772):
+//! weighted recombination of the best μ = ⌊λ/2⌋ of λ samples, cumulative
+//! step-size adaptation (CSA), rank-one and rank-μ covariance updates, all
+//! with the tutorial's default parameters ([`StrategyParameters`]). Positive
+//! recombination weights only (no "active" negative update).
+//!
+//! * **Eigendecomposition** of C every generation by the crate's own cyclic
+//!   Jacobi solver (cheap for n ≤ ~20; the controls are 4 to 8).
+//! * **Box bounds**: the boundary handling of Hansen et al. (2009), as in
+//!   Hansen's reference `cmaes.m`: each sample is evaluated at its projection
+//!   onto the box, and its fitness for *ranking* gets the penalty
+//!   `Σᵢ γᵢ (x_feasible,ᵢ − xᵢ)²`, with weights γᵢ set from the interquartile
+//!   range of the population's fitness and increased while the mean lies
+//!   outside the bounds and moves away from them. The update uses the
+//!   unprojected samples. The [`Runner`](super::Runner) only ever sees and
+//!   records feasible points and their true objective values.
+//! * **Restarts (IPOP-CMA-ES**, Auger & Hansen 2005): when a run meets a
+//!   termination criterion (tolFun, tolX, NoEffectAxis, NoEffectCoord,
+//!   ConditionCov, TolUpSigma, stagnation, numerical trouble: see
+//!   [`Cmaes`]) the strategy restarts with λ multiplied by
+//!   [`CmaesConfig::population_growth`] (2), until
+//!   [`CmaesConfig::max_restarts`] restarts are spent.
+//! * **Failures** (score −∞) rank last, ties by sample index.
+//!
+//! Internally the strategy minimises the *cost* `−score`.
+
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+use super::bounds::{Bounds, ConfigError};
+use super::eigen::symmetric_eigen;
+use super::random::{standard_normals, stream};
+use super::{Optimizer, exact};
+
+const PURPOSE_SAMPLE: u64 = 0x636D_0001;
+const PURPOSE_RESTART: u64 = 0x636D_0002;
+
+/// Where a restarted run puts its initial mean.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RestartMean {
+    /// The configured initial mean, every time.
+    Initial,
+    /// Uniformly at random in the bounds, coordinate by coordinate (the
+    /// usual IPOP practice); coordinates without two finite bounds keep the
+    /// configured initial mean. The first run always starts at the
+    /// configured mean.
+    #[default]
+    UniformInBounds,
+}
+
+/// Settings of [`Cmaes`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CmaesConfig {
+    /// Initial mean x₀ (must lie in the bounds).
+    #[serde(with = "exact")]
+    pub mean: Vec<f64>,
+    /// Initial standard deviation of each coordinate. As in `cmaes.m`, the
+    /// step size starts at σ₀ = max(sigma) and C at diag((sigma/σ₀)²).
+    #[serde(with = "exact")]
+    pub sigma: Vec<f64>,
+    /// Optional box bounds (see the module documentation).
+    pub bounds: Option<Bounds>,
+    /// Initial λ; `None` for the default 4 + ⌊3 ln n⌋.
+    pub population_size: Option<usize>,
+    /// Restarts allowed after the first run (default 9, i.e. λ up to 512×
+    /// the initial one). 0 disables restarts.
+    pub max_restarts: u32,
+    /// Factor applied to λ at each restart (2 for IPOP; 1 restarts with the
+    /// same population).
+    pub population_growth: usize,
+    /// Initial mean of restarted runs.
+    pub restart_mean: RestartMean,
+    /// TolX: a run ends when σ·max(|p_c,ᵢ|, √Cᵢᵢ) < tol_x for every
+    /// coordinate. Default 1e-11 × σ₀ (set by the constructors; update it
+    /// if you change `sigma`).
+    #[serde(with = "exact")]
+    pub tol_x: f64,
+    /// TolFun: a run ends when the range of the best costs of the last
+    /// 10 + ⌈30n/λ⌉ generations and of all current costs is ≤ tol_fun.
+    /// Default 1e-12 (in objective units: raise it for a simulated speed).
+    #[serde(with = "exact")]
+    pub tol_fun: f64,
+    /// ConditionCov: a run ends when cond(C) > tol_condition. Default 1e14.
+    #[serde(with = "exact")]
+    pub tol_condition: f64,
+    /// TolUpSigma: a run ends when σ/σ₀ > tol_up_sigma·√λ_max(C). Default
+    /// 1e20.
+    #[serde(with = "exact")]
+    pub tol_up_sigma: f64,
+}
+
+impl CmaesConfig {
+    /// An unbounded configuration with the given initial mean and
+    /// per-coordinate standard deviations, and default everything else.
+    pub fn new(mean: Vec<f64>, sigma: Vec<f64>) -> Self {
+        let sigma0 = sigma.iter().copied().fold(0.0, f64::max);
+        CmaesConfig {
+            mean,
+            sigma,
+            bounds: None,
+            population_size: None,
+            max_restarts: 9,
+            population_growth: 2,
+            restart_mean: RestartMean::UniformInBounds,
+            tol_x: 1e-11 * sigma0,
+            tol_fun: 1e-12,
+            tol_condition: 1e14,
+            tol_up_sigma: 1e20,
+        }
+    }
+
+    /// A configuration in the given box: mean at the middle of the bounds,
+    /// sigma = 0.3 × the range of each coordinate.
+    ///
+    /// # Errors
+    ///
+    /// If a bound is infinite or a range is empty (lower = upper).
+    pub fn in_bounds(bounds: Bounds) -> Result<Self, ConfigError> {
+        if !bounds.is_finite() {
+            return Err(ConfigError::invalid(
+                "bounds",
+                "default mean and sigma need finite bounds; use CmaesConfig::new",
+            ));
+        }
+        let (lo, hi) = (bounds.lower(), bounds.upper());
+        if lo.iter().zip(hi).any(|(l, h)| l >= h) {
+            return Err(ConfigError::invalid(
+                "bounds",
+                "every range must be non-empty",
+            ));
+        }
+        let mean = lo.iter().zip(hi).map(|(l, h)| l + 0.5 * (h - l)).collect();
+        let sigma = lo.iter().zip(hi).map(|(l, h)| 0.3 * (h - l)).collect();
+        let mut config = CmaesConfig::new(mean, sigma);
+        config.bounds = Some(bounds);
+        Ok(config)
+    }
+
+    /// Number of variables.
+    pub fn dimension(&self) -> usize {
+        self.mean.len()
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let n = self.dimension();
+        if n == 0 {
+            return Err(ConfigError::invalid(
+                "mean",
+                "at least one variable is needed",
+            ));
+        }
+        if self.sigma.len() != n {
+            return Err(ConfigError::DimensionMismatch {
+                what: "sigma",
+                expected: n,
+                found: self.sigma.len(),
+            });
+        }
+        if self.mean.iter().any(|m| !m.is_finite()) {
+            return Err(ConfigError::invalid("mean", "must be finite"));
+        }
+        if self.sigma.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(ConfigError::invalid("sigma", "must be finite and positive"));
+        }
+        if let Some(b) = &self.bounds {
+            if b.dimension() != n {
+                return Err(ConfigError::DimensionMismatch {
+                    what: "bounds",
+                    expected: n,
+                    found: b.dimension(),
+                });
+            }
+            if !b.contains(&self.mean) {
+                return Err(ConfigError::invalid("mean", "must lie within the bounds"));
+            }
+        }
+        if self.population_size.is_some_and(|l| l < 2) {
+            return Err(ConfigError::invalid(
+                "population_size",
+                "must be at least 2",
+            ));
+        }
+        if self.population_growth == 0 {
+            return Err(ConfigError::invalid(
+                "population_growth",
+                "must be at least 1",
+            ));
+        }
+        for (what, v) in [
+            ("tol_x", self.tol_x),
+            ("tol_fun", self.tol_fun),
+            ("tol_condition", self.tol_condition),
+            ("tol_up_sigma", self.tol_up_sigma),
+        ] {
+            if v.is_nan() || v < 0.0 {
+                return Err(ConfigError::invalid(what, "must be non-negative"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The strategy parameters for dimension n and population λ, with the
+/// defaults of Hansen's tutorial (Table 1, positive weights only).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StrategyParameters {
+    /// Population size λ.
+    pub lambda: usize,
+    /// Number of parents μ = ⌊λ/2⌋.
+    pub mu: usize,
+    /// Recombination weights wᵢ ∝ ln((λ+1)/2) − ln i, i = 1..μ, summing to 1.
+    #[serde(with = "exact")]
+    pub weights: Vec<f64>,
+    /// Variance-effective selection mass μ_eff = 1/Σwᵢ².
+    #[serde(with = "exact")]
+    pub mueff: f64,
+    /// Cumulation constant of p_c: (4 + μ_eff/n)/(n + 4 + 2μ_eff/n).
+    #[serde(with = "exact")]
+    pub cc: f64,
+    /// Cumulation constant of p_σ: (μ_eff + 2)/(n + μ_eff + 5).
+    #[serde(with = "exact")]
+    pub cs: f64,
+    /// Rank-one learning rate 2/((n + 1.3)² + μ_eff).
+    #[serde(with = "exact")]
+    pub c1: f64,
+    /// Rank-μ learning rate min(1 − c₁, 2(μ_eff − 2 + 1/μ_eff)/((n + 2)² + μ_eff)).
+    #[serde(with = "exact")]
+    pub cmu: f64,
+    /// Step-size damping 1 + 2 max(0, √((μ_eff − 1)/(n + 1)) − 1) + c_σ.
+    #[serde(with = "exact")]
+    pub damps: f64,
+    /// E‖N(0, I)‖ ≈ √n (1 − 1/(4n) + 1/(21n²)).
+    #[serde(with = "exact")]
+    pub chi_n: f64,
+}
+
+impl StrategyParameters {
+    /// The default parameters for dimension `n` (≥ 1) and population
+    /// `lambda` (≥ 2).
+    pub fn new(n: usize, lambda: usize) -> Self {
+        let nf = n as f64;
+        let mu = lambda / 2;
+        let raw: Vec<f64> = (1..=mu)
+            .map(|i| ((lambda as f64 + 1.0) / 2.0).ln() - (i as f64).ln())
+            .collect();
+        let total: f64 = raw.iter().sum();
+        let weights: Vec<f64> = raw.iter().map(|w| w / total).collect();
+        let mueff = 1.0 / weights.iter().map(|w| w * w).sum::<f64>();
+        let cc = (4.0 + mueff / nf) / (nf + 4.0 + 2.0 * mueff / nf);
+        let cs = (mueff + 2.0) / (nf + mueff + 5.0);
+        let c1 = 2.0 / ((nf + 1.3).powi(2) + mueff);
+        let cmu = (1.0 - c1).min(2.0 * (mueff - 2.0 + 1.0 / mueff) / ((nf + 2.0).powi(2) + mueff));
+        let damps = 1.0 + 2.0 * (((mueff - 1.0) / (nf + 1.0)).sqrt() - 1.0).max(0.0) + cs;
+        let chi_n = nf.sqrt() * (1.0 - 1.0 / (4.0 * nf) + 1.0 / (21.0 * nf * nf));
+        StrategyParameters {
+            lambda,
+            mu,
+            weights,
+            mueff,
+            cc,
+            cs,
+            c1,
+            cmu,
+            damps,
+            chi_n,
+        }
+    }
+
+    /// The default population size 4 + ⌊3 ln n⌋.
+    pub fn default_population_size(n: usize) -> usize {
+        4 + (3.0 * (n as f64).ln()).floor() as usize
+    }
+}
+
+/// One finished run (the first or a restart) of [`Cmaes`].
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RunSummary {
+    /// Generations completed (over the whole optimisation) when it started.
+    pub start_generation: u64,
+    /// Generations completed when it ended.
+    pub end_generation: u64,
+    /// Its population size λ.
+    pub population_size: usize,
+    /// The termination criterion that ended it.
+    pub reason: String,
+}
+
+/// State of the boundary handling of `cmaes.m`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct BoundPenalty {
+    #[serde(with = "exact")]
+    weights: Vec<f64>,
+    #[serde(with = "exact")]
+    dfithist: Vec<f64>,
+    valid: bool,
+    initial_phase: bool,
+}
+
+/// The state of one run of the strategy.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct Strategy {
+    params: StrategyParameters,
+    /// Generations of this run completed.
+    iteration: u64,
+    #[serde(with = "exact")]
+    mean: Vec<f64>,
+    #[serde(with = "exact")]
+    prev_mean: Vec<f64>,
+    #[serde(with = "exact")]
+    sigma: f64,
+    #[serde(with = "exact")]
+    sigma0: f64,
+    /// Covariance matrix, row major.
+    #[serde(with = "exact")]
+    c: Vec<f64>,
+    /// Eigenvectors of C in the columns, row major.
+    #[serde(with = "exact")]
+    b: Vec<f64>,
+    /// Square roots of the eigenvalues of C.
+    #[serde(with = "exact")]
+    d: Vec<f64>,
+    #[serde(with = "exact")]
+    pc: Vec<f64>,
+    #[serde(with = "exact")]
+    ps: Vec<f64>,
+    /// Best raw cost of the last 10 + ⌈30n/λ⌉ generations (TolFun).
+    #[serde(with = "exact")]
+    fun_hist: Vec<f64>,
+    /// Best and median raw costs over the stagnation window.
+    #[serde(with = "exact")]
+    best_hist: Vec<f64>,
+    #[serde(with = "exact")]
+    median_hist: Vec<f64>,
+    penalty: BoundPenalty,
+}
+
+struct Sample {
+    z: Vec<f64>,
+    x: Vec<f64>,
+    feasible: Vec<f64>,
+}
+
+impl Strategy {
+    fn new(config: &CmaesConfig, lambda: usize, mean: Vec<f64>) -> Self {
+        let n = mean.len();
+        let sigma0 = config.sigma.iter().copied().fold(0.0, f64::max);
+        let d: Vec<f64> = config.sigma.iter().map(|s| s / sigma0).collect();
+        let mut c = vec![0.0; n * n];
+        let mut b = vec![0.0; n * n];
+        for i in 0..n {
+            c[i * n + i] = d[i] * d[i];
+            b[i * n + i] = 1.0;
+        }
+        Strategy {
+            params: StrategyParameters::new(n, lambda),
+            iteration: 0,
+            prev_mean: mean.clone(),
+            mean,
+            sigma: sigma0,
+            sigma0,
+            c,
+            b,
+            d,
+            pc: vec![0.0; n],
+            ps: vec![0.0; n],
+            fun_hist: Vec::new(),
+            best_hist: Vec::new(),
+            median_hist: Vec::new(),
+            penalty: BoundPenalty {
+                weights: vec![0.0; n],
+                dfithist: vec![1.0],
+                valid: false,
+                initial_phase: true,
+            },
+        }
+    }
+
+    fn n(&self) -> usize {
+        self.mean.len()
+    }
+
+    fn fun_hist_len(&self) -> usize {
+        let n = self.n() as f64;
+        10 + (30.0 * n / self.params.lambda as f64).ceil() as usize
+    }
+
+    fn stagnation_min_len(&self) -> usize {
+        let n = self.n() as f64;
+        120 + (30.0 * n / self.params.lambda as f64).ceil() as usize
+    }
+
+    /// The penalty of Hansen et al. (2009), `cmaes.m`'s "handle boundaries"
+    /// block with its default `flgscale = 0`; adds it to `sel`.
+    fn penalize(&mut self, bounds: &Bounds, samples: &[Sample], raw: &[f64], sel: &mut [f64]) {
+        let n = self.n();
+        let lambda = self.params.lambda;
+        let mueff = self.params.mueff;
+        let diag_c: Vec<f64> = (0..n).map(|i| self.c[i * n + i]).collect();
+        let mean_diag = diag_c.iter().sum::<f64>() / n as f64;
+        let pen = &mut self.penalty;
+
+        // Fitness spread per unit squared distance: IQR / n / mean(diag C) / σ².
+        let mut finite: Vec<f64> = raw.iter().copied().filter(|f| f.is_finite()).collect();
+        finite.sort_by(f64::total_cmp);
+        let mut val = if finite.is_empty() {
+            f64::NAN
+        } else {
+            (percentile(&finite, 75.0) - percentile(&finite, 25.0))
+                / n as f64
+                / mean_diag
+                / (self.sigma * self.sigma)
+        };
+        if !val.is_finite() {
+            val = pen
+                .dfithist
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max);
+        } else if val == 0.0 {
+            val = pen
+                .dfithist
+                .iter()
+                .copied()
+                .filter(|&v| v > 0.0)
+                .fold(f64::INFINITY, f64::min);
+            if !val.is_finite() {
+                val = 0.0;
+            }
+        } else if !pen.valid {
+            pen.dfithist.clear();
+            pen.valid = true;
+        }
+        if (pen.dfithist.len() as f64) < 20.0 + 3.0 * n as f64 / lambda as f64 {
+            pen.dfithist.push(val);
+        } else {
+            pen.dfithist.remove(0);
+            pen.dfithist.push(val);
+        }
+
+        // Is the mean out of bounds, and in which direction?
+        let tx = bounds.clamped(&self.mean);
+        let ti: Vec<f64> = self
+            .mean
+            .iter()
+            .zip(bounds.lower().iter().zip(bounds.upper()))
+            .map(|(&m, (&lo, &hi))| {
+                if m < lo {
+                    -1.0
+                } else if m > hi {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let out = ti.iter().any(|&t| t != 0.0);
+        if pen.initial_phase && out {
+            let w0 = 2.0002 * median(&pen.dfithist);
+            for i in (0..n).filter(|&i| bounds.is_bounded(i)) {
+                pen.weights[i] = w0 / (diag_c[i] / mean_diag);
+            }
+            if pen.valid && self.iteration + 1 > 2 {
+                pen.initial_phase = false;
+            }
+        }
+        if out {
+            let factor = 1.2f64.powf((mueff / 10.0 / n as f64).min(1.0));
+            let threshold = 3.0 * (1.0f64).max((n as f64).sqrt() / mueff) * self.sigma;
+            for i in 0..n {
+                let dist = self.mean[i] - tx[i];
+                if ti[i] != 0.0
+                    && dist.abs() > threshold * diag_c[i].sqrt()
+                    && signum0(dist) == signum0(self.mean[i] - self.prev_mean[i])
+                {
+                    pen.weights[i] *= factor;
+                }
+            }
+        }
+        for (k, s) in samples.iter().enumerate() {
+            let p: f64 = (0..n)
+                .map(|i| pen.weights[i] * (s.feasible[i] - s.x[i]).powi(2))
+                .sum();
+            sel[k] = raw[k] + p;
+        }
+    }
+}
+
+/// The CMA-ES with IPOP restarts as an ask/tell [`Optimizer`].
+///
+/// Each generation draws λ samples `x = m + σ B D z` with `z` standard normal
+/// from the stream `(seed, generation, sample, k)`; asks return their
+/// projections onto the bounds. A run ends on the first of these criteria
+/// (names as in Hansen's codes):
+///
+/// * `tolfun`: range of recent best costs and current costs ≤ `tol_fun`
+///   (checked once 10 + ⌈30n/λ⌉ generations of history exist);
+/// * `tolx`: all σ·max(|p_c,ᵢ|, √Cᵢᵢ) < `tol_x`;
+/// * `noeffectaxis`: adding 0.1 σ along a principal axis (axis `g mod n`)
+///   does not change the mean;
+/// * `noeffectcoord`: adding 0.2 σ √Cᵢᵢ to a coordinate does not change it;
+/// * `conditioncov`: cond(C) > `tol_condition`;
+/// * `tolupsigma`: σ/σ₀ > `tol_up_sigma`·√λ_max(C);
+/// * `stagnation`: over the last max(120 + ⌈30n/λ⌉, 20 % of the run's
+///   generations) generations (at most 20000), the median of the newest 30 %
+///   of both the best and the median costs is no better than that of the
+///   oldest 30 %;
+/// * `numerical`: σ, the mean or C became non-finite or C lost positive
+///   definiteness.
+///
+/// Then, while restarts remain, a new run starts with λ × `population_growth`,
+/// σ and C reset, at the mean given by [`CmaesConfig::restart_mean`]. As in
+/// `cmaes.m`, when the best and the ⌈0.1 + λ/4⌉-th best penalised costs are
+/// equal (flat fitness), σ is multiplied by exp(0.2 + c_σ/d_σ), and a step
+/// of σ is limited to a factor e per generation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Cmaes {
+    config: CmaesConfig,
+    seed: u64,
+    generation: u64,
+    run_start: u64,
+    strategy: Strategy,
+    runs: Vec<RunSummary>,
+    finished: Option<String>,
+}
+
+impl Cmaes {
+    /// The optimiser at generation 0 of its first run.
+    ///
+    /// # Errors
+    ///
+    /// If the configuration is inconsistent (see [`CmaesConfig`]).
+    pub fn new(config: CmaesConfig, seed: u64) -> Result<Self, ConfigError> {
+        config.validate()?;
+        let lambda = config
+            .population_size
+            .unwrap_or_else(|| StrategyParameters::default_population_size(config.dimension()));
+        let strategy = Strategy::new(&config, lambda, config.mean.clone());
+        Ok(Cmaes {
+            config,
+            seed,
+            generation: 0,
+            run_start: 0,
+            strategy,
+            runs: Vec::new(),
+            finished: None,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &CmaesConfig {
+        &self.config
+    }
+
+    /// The master seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Generations completed (over all runs).
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// The parameters of the current run (λ, μ, weights, rates).
+    pub fn parameters(&self) -> &StrategyParameters {
+        &self.strategy.params
+    }
+
+    /// The current mean.
+    pub fn mean(&self) -> &[f64] {
+        &self.strategy.mean
+    }
+
+    /// The current step size σ.
+    pub fn sigma(&self) -> f64 {
+        self.strategy.sigma
+    }
+
+    /// The finished runs, oldest first; each but the last (if the optimiser
+    /// has finished) was followed by a restart.
+    pub fn runs(&self) -> &[RunSummary] {
+        &self.runs
+    }
+
+    /// Restarts performed so far.
+    pub fn restarts(&self) -> usize {
+        if self.finished.is_some() {
+            self.runs.len() - 1
+        } else {
+            self.runs.len()
+        }
+    }
+
+    fn sample(&self) -> Vec<Sample> {
+        let st = &self.strategy;
+        let n = st.n();
+        (0..st.params.lambda)
+            .map(|k| {
+                let z = standard_normals(
+                    &mut stream(self.seed, self.generation, PURPOSE_SAMPLE, k as u64),
+                    n,
+                );
+                let x: Vec<f64> = (0..n)
+                    .map(|i| {
+                        let y: f64 = (0..n).map(|j| st.b[i * n + j] * (st.d[j] * z[j])).sum();
+                        st.mean[i] + st.sigma * y
+                    })
+                    .collect();
+                let feasible = match &self.config.bounds {
+                    Some(b) => b.clamped(&x),
+                    None => x.clone(),
+                };
+                Sample { z, x, feasible }
+            })
+            .collect()
+    }
+
+    /// Checks the termination criteria after an update.
+    fn termination(&self, raw: &[f64], eigenvalues: Option<&[f64]>) -> Option<String> {
+        let st = &self.strategy;
+        let n = st.n();
+        let Some(ev) = eigenvalues else {
+            return Some("numerical: covariance matrix not positive definite".into());
+        };
+        if !st.sigma.is_finite()
+            || st.sigma <= 0.0
+            || st
+                .mean
+                .iter()
+                .chain(&st.c)
+                .chain(&st.pc)
+                .any(|v| !v.is_finite())
+        {
+            return Some("numerical: non-finite state".into());
+        }
+        if st.fun_hist.len() >= self.strategy.fun_hist_len() {
+            let (lo, hi) = st
+                .fun_hist
+                .iter()
+                .chain(raw)
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                    (lo.min(v), hi.max(v))
+                });
+            if hi - lo <= self.config.tol_fun {
+                return Some("tolfun".into());
+            }
+        }
+        if (0..n).all(|i| st.sigma * st.pc[i].abs().max(st.c[i * n + i].sqrt()) < self.config.tol_x)
+        {
+            return Some("tolx".into());
+        }
+        let axis = (st.iteration % n as u64) as usize;
+        if (0..n)
+            .all(|i| st.mean[i] == st.mean[i] + 0.1 * st.sigma * st.d[axis] * st.b[i * n + axis])
+        {
+            return Some("noeffectaxis".into());
+        }
+        if (0..n).any(|i| st.mean[i] == st.mean[i] + 0.2 * st.sigma * st.c[i * n + i].sqrt()) {
+            return Some("noeffectcoord".into());
+        }
+        let max_ev = ev.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let min_ev = ev.iter().copied().fold(f64::INFINITY, f64::min);
+        if max_ev > self.config.tol_condition * min_ev {
+            return Some("conditioncov".into());
+        }
+        if st.sigma / st.sigma0 > self.config.tol_up_sigma * max_ev.sqrt() {
+            return Some("tolupsigma".into());
+        }
+        if st.best_hist.len() >= st.stagnation_min_len() {
+            let len = st.best_hist.len();
+            let w = (0.3 * len as f64).ceil() as usize;
+            let stagnant = |h: &[f64]| median(&h[len - w..]) >= median(&h[..w]);
+            if stagnant(&st.best_hist) && stagnant(&st.median_hist) {
+                return Some("stagnation".into());
+            }
+        }
+        None
+    }
+
+    fn restart_mean(&self) -> Vec<f64> {
+        let mut mean = self.config.mean.clone();
+        if let (RestartMean::UniformInBounds, Some(b)) =
+            (self.config.restart_mean, &self.config.bounds)
+        {
+            let mut rng = stream(
+                self.seed,
+                self.generation,
+                PURPOSE_RESTART,
+                self.runs.len() as u64,
+            );
+            for (i, m) in mean.iter_mut().enumerate() {
+                let (lo, hi) = (b.lower()[i], b.upper()[i]);
+                let u = rng.random::<f64>();
+                if lo.is_finite() && hi.is_finite() {
+                    *m = (lo + (hi - lo) * u).clamp(lo, hi);
+                }
+            }
+        }
+        mean
+    }
+}
+
+impl Optimizer for Cmaes {
+    fn dimension(&self) -> usize {
+        self.config.dimension()
+    }
+
+    fn ask(&self) -> Vec<Vec<f64>> {
+        self.sample().into_iter().map(|s| s.feasible).collect()
+    }
+
+    fn tell(&mut self, candidates: &[Vec<f64>], scores: &[f64]) {
+        let samples = self.sample();
+        let lambda = samples.len();
+        assert_eq!(scores.len(), lambda, "one score per candidate");
+        debug_assert!(
+            candidates
+                .iter()
+                .zip(&samples)
+                .all(|(c, s)| *c == s.feasible)
+        );
+        let n = self.strategy.n();
+        let p = self.strategy.params.clone();
+
+        // Costs to minimise; failures (and NaN) are +∞.
+        let raw: Vec<f64> = scores
+            .iter()
+            .map(|&s| if s.is_nan() { f64::INFINITY } else { -s })
+            .collect();
+        let mut sel = raw.clone();
+        if let Some(bounds) = self.config.bounds.clone() {
+            self.strategy.penalize(&bounds, &samples, &raw, &mut sel);
+        }
+        let mut order: Vec<usize> = (0..lambda).collect();
+        order.sort_by(|&a, &b| sel[a].total_cmp(&sel[b]));
+
+        let st = &mut self.strategy;
+        st.iteration += 1;
+        let it = st.iteration;
+        let old_mean = st.mean.clone();
+        let old_sigma = st.sigma;
+
+        // Recombination.
+        let mut mean = vec![0.0; n];
+        let mut zmean = vec![0.0; n];
+        for (w, &k) in p.weights.iter().zip(&order[..p.mu]) {
+            for i in 0..n {
+                mean[i] += w * samples[k].x[i];
+                zmean[i] += w * samples[k].z[i];
+            }
+        }
+
+        // Evolution paths.
+        let cs_norm = (p.cs * (2.0 - p.cs) * p.mueff).sqrt();
+        for i in 0..n {
+            let bz: f64 = (0..n).map(|j| st.b[i * n + j] * zmean[j]).sum();
+            st.ps[i] = (1.0 - p.cs) * st.ps[i] + cs_norm * bz;
+        }
+        let ps_norm = st.ps.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let hsig = ps_norm / (1.0 - (1.0 - p.cs).powf(2.0 * it as f64)).sqrt() / p.chi_n
+            < 1.4 + 2.0 / (n as f64 + 1.0);
+        let cc_norm = (p.cc * (2.0 - p.cc) * p.mueff).sqrt();
+        for i in 0..n {
+            let step = if hsig {
+                cc_norm * (mean[i] - old_mean[i]) / old_sigma
+            } else {
+                0.0
+            };
+            st.pc[i] = (1.0 - p.cc) * st.pc[i] + step;
+        }
+
+        // Covariance matrix: rank-one and rank-μ updates.
+        let artmp: Vec<Vec<f64>> = order[..p.mu]
+            .iter()
+            .map(|&k| {
+                (0..n)
+                    .map(|i| (samples[k].x[i] - old_mean[i]) / old_sigma)
+                    .collect()
+            })
+            .collect();
+        let h = if hsig { 0.0 } else { 1.0 };
+        let keep = 1.0 - p.c1 - p.cmu + h * p.c1 * p.cc * (2.0 - p.cc);
+        for r in 0..n {
+            for c in r..n {
+                let rank_mu: f64 = p
+                    .weights
+                    .iter()
+                    .zip(&artmp)
+                    .map(|(w, y)| w * y[r] * y[c])
+                    .sum();
+                let v = keep * st.c[r * n + c] + p.c1 * st.pc[r] * st.pc[c] + p.cmu * rank_mu;
+                st.c[r * n + c] = v;
+                st.c[c * n + r] = v;
+            }
+        }
+
+        // Step size (change limited to a factor e, as in cmaes.m).
+        st.sigma *= ((ps_norm / p.chi_n - 1.0) * p.cs / p.damps).min(1.0).exp();
+        let kth = ((0.1 + lambda as f64 / 4.0).ceil() as usize).min(lambda - 1);
+        if sel[order[0]].is_finite() && sel[order[0]] == sel[order[kth]] {
+            st.sigma *= (0.2 + p.cs / p.damps).exp();
+        }
+        st.prev_mean = old_mean;
+        st.mean = mean;
+
+        // Eigendecomposition.
+        let (values, vectors) = symmetric_eigen(&st.c, n);
+        let eigen_ok = values.iter().all(|v| v.is_finite() && *v > 0.0)
+            && vectors.iter().all(|v| v.is_finite());
+        if eigen_ok {
+            st.d = values.iter().map(|v| v.sqrt()).collect();
+            st.b = vectors;
+        }
+
+        // Histories of raw costs.
+        let mut sorted_raw = raw.clone();
+        sorted_raw.sort_by(f64::total_cmp);
+        st.fun_hist.push(sorted_raw[0]);
+        let fun_len = st.fun_hist_len();
+        if st.fun_hist.len() > fun_len {
+            st.fun_hist.drain(..st.fun_hist.len() - fun_len);
+        }
+        st.best_hist.push(sorted_raw[0]);
+        st.median_hist.push(median(&sorted_raw));
+        let window = st
+            .stagnation_min_len()
+            .max((0.2 * it as f64).ceil() as usize)
+            .min(20_000);
+        for h in [&mut st.best_hist, &mut st.median_hist] {
+            if h.len() > window {
+                h.drain(..h.len() - window);
+            }
+        }
+
+        self.generation += 1;
+        if let Some(reason) = self.termination(&raw, eigen_ok.then_some(values.as_slice())) {
+            self.runs.push(RunSummary {
+                start_generation: self.run_start,
+                end_generation: self.generation,
+                population_size: lambda,
+                reason: reason.clone(),
+            });
+            if self.runs.len() as u64 > u64::from(self.config.max_restarts) {
+                self.finished = Some(format!(
+                    "{reason} (run {} of {}, λ = {lambda})",
+                    self.runs.len(),
+                    u64::from(self.config.max_restarts) + 1
+                ));
+            } else {
+                let lambda = lambda.saturating_mul(self.config.population_growth);
+                let mean = self.restart_mean();
+                self.strategy = Strategy::new(&self.config, lambda, mean);
+                self.run_start = self.generation;
+            }
+        }
+    }
+
+    fn finished(&self) -> Option<String> {
+        self.finished.clone()
+    }
+}
+
+fn signum0(v: f64) -> f64 {
+    if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// Median of the values (sorted internally; the mean of the two middle
+/// values for an even count).
+fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let m = v.len() / 2;
+    if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        0.5 * (v[m - 1] + v[m])
+    }
+}
+
+/// `cmaes.m`'s `myprctile` of sorted values: percentiles at 100(i − 0.5)/N,
+/// linear interpolation between them, clamped to the extremes.
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    let n = sorted.len();
+    let nf = n as f64;
+    if p <= 100.0 * 0.5 / nf {
+        return sorted[0];
+    }
+    if p >= 100.0 * (nf - 0.5) / nf {
+        return sorted[n - 1];
+    }
+    let at = |i: usize| 100.0 * (i as f64 + 0.5) / nf;
+    let i = (0..n).rev().find(|&i| p > at(i)).unwrap_or(0);
+    sorted[i] + (sorted[i + 1] - sorted[i]) * (p - at(i)) / (at(i + 1) - at(i))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::optimize::{Direction, Report, Runner, StopReason};
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    fn sphere(x: &[f64]) -> f64 {
+        x.iter().map(|v| v * v).sum()
+    }
+
+    fn rosenbrock(x: &[f64]) -> f64 {
+        x.windows(2)
+            .map(|w| 100.0 * (w[1] - w[0] * w[0]).powi(2) + (1.0 - w[0]).powi(2))
+            .sum()
+    }
+
+    const SHIFT: f64 = 1.2345;
+
+    fn rastrigin(x: &[f64]) -> f64 {
+        10.0 * x.len() as f64
+            + x.iter()
+                .map(|v| {
+                    let z = v - SHIFT;
+                    z * z - 10.0 * (2.0 * std::f64::consts::PI * z).cos()
+                })
+                .sum::<f64>()
+    }
+
+    fn minimise(
+        cmaes: Cmaes,
+        f: impl Fn(&[f64]) -> f64 + Sync,
+        target: Option<f64>,
+        budget: u64,
+    ) -> Report {
+        let mut runner = Runner::new(cmaes)
+            .with_direction(Direction::Minimize)
+            .with_max_evaluations(budget);
+        if let Some(t) = target {
+            runner = runner.with_target(t);
+        }
+        runner.run(|x: &[f64]| Some(f(x))).unwrap()
+    }
+
+    #[test]
+    fn default_parameters() {
+        assert_eq!(StrategyParameters::default_population_size(4), 8);
+        assert_eq!(StrategyParameters::default_population_size(8), 10);
+        assert_eq!(StrategyParameters::default_population_size(1), 4);
+        let p = StrategyParameters::new(4, 8);
+        assert_eq!(p.mu, 4);
+        assert!((p.weights.iter().sum::<f64>() - 1.0).abs() < 1e-15);
+        assert!(p.weights.windows(2).all(|w| w[0] > w[1]));
+        // Reference values for n = 4, λ = 8 (μ_eff computed independently).
+        assert!(
+            (p.mueff - 2.600_178_826_113_18).abs() < 1e-12,
+            "{}",
+            p.mueff
+        );
+        assert!((p.cs - (p.mueff + 2.0) / (p.mueff + 9.0)).abs() < 1e-15);
+        assert!((p.c1 - 2.0 / (5.3f64.powi(2) + p.mueff)).abs() < 1e-15);
+        assert!(p.c1 + p.cmu <= 1.0 && p.cmu > 0.0);
+        assert!((p.chi_n - 2.0 * (1.0 - 1.0 / 16.0 + 1.0 / 336.0)).abs() < 1e-15);
+        let p = StrategyParameters::new(8, 2);
+        assert_eq!((p.mu, p.weights.clone()), (1, vec![1.0]));
+    }
+
+    #[test]
+    fn config_defaults_and_validation() {
+        let b = Bounds::new(vec![0.0, -1.0], vec![0.5, 3.0]).unwrap();
+        let c = CmaesConfig::in_bounds(b).unwrap();
+        assert_eq!(c.mean, vec![0.25, 1.0]);
+        assert_eq!(c.sigma, vec![0.3 * 0.5, 0.3 * 4.0]);
+        assert_eq!(c.tol_x, 1e-11 * 1.2);
+        assert!(CmaesConfig::in_bounds(Bounds::uniform(2, 0.0, f64::INFINITY).unwrap()).is_err());
+        assert!(Cmaes::new(CmaesConfig::new(vec![0.0; 3], vec![1.0; 2]), 0).is_err());
+        assert!(Cmaes::new(CmaesConfig::new(vec![0.0; 3], vec![0.0; 3]), 0).is_err());
+        let mut c = CmaesConfig::new(vec![2.0; 2], vec![1.0; 2]);
+        c.bounds = Some(Bounds::uniform(2, -1.0, 1.0).unwrap());
+        assert!(Cmaes::new(c, 0).is_err(), "mean outside the bounds");
+        let cm = Cmaes::new(
+            CmaesConfig::new(vec![0.0; 5], vec![1.0, 2.0, 1.0, 1.0, 1.0]),
+            0,
+        )
+        .unwrap();
+        assert_eq!(cm.sigma(), 2.0);
+        assert_eq!(cm.ask().len(), 8);
+        assert_eq!(cm.ask(), cm.ask());
+    }
+
+    #[test]
+    fn percentile_and_median() {
+        let v = [1.0, 2.0, 3.0, 4.0];
+        assert_eq!(percentile(&v, 25.0), 1.5);
+        assert_eq!(percentile(&v, 75.0), 3.5);
+        assert_eq!(percentile(&v, 10.0), 1.0);
+        assert_eq!(percentile(&[5.0], 75.0), 5.0);
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
+    }
+
+    #[test]
+    fn sphere_to_1e8_in_4_to_8_dimensions() {
+        for n in [4, 6, 8] {
+            for seed in 0..3 {
+                let mut c = CmaesConfig::new(vec![3.0; n], vec![2.0; n]);
+                c.max_restarts = 0;
+                let report = minimise(Cmaes::new(c, seed).unwrap(), sphere, None, 1_000_000);
+                assert!(
+                    matches!(report.stop_reason, StopReason::Finished(_)),
+                    "{:?}",
+                    report.stop_reason
+                );
+                let best = report.best.unwrap();
+                assert!(
+                    best.objective < 1e-8,
+                    "n={n} seed={seed}: {}",
+                    best.objective
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn rosenbrock_to_1e8_in_4_and_8_dimensions() {
+        for n in [4, 8] {
+            for seed in 0..3 {
+                let c = CmaesConfig::new(vec![0.0; n], vec![0.5; n]);
+                let report = minimise(
+                    Cmaes::new(c, seed).unwrap(),
+                    rosenbrock,
+                    Some(1e-10),
+                    1_000_000,
+                );
+                let best = report.best.unwrap();
+                assert!(
+                    best.objective < 1e-8,
+                    "n={n} seed={seed}: {} {:?}",
+                    best.objective,
+                    report.stop_reason
+                );
+                assert!(
+                    best.x.iter().all(|v| (v - 1.0).abs() < 1e-3),
+                    "{:?}",
+                    best.x
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn ipop_finds_the_global_minimum_of_rastrigin_4d() {
+        let mut successes = 0;
+        let mut restarts = Vec::new();
+        for seed in 0..10 {
+            let c = CmaesConfig::in_bounds(Bounds::uniform(4, -5.12, 5.12).unwrap()).unwrap();
+            let mut runner = Runner::new(Cmaes::new(c, seed).unwrap())
+                .with_direction(Direction::Minimize)
+                .with_target(1e-9)
+                .with_max_evaluations(400_000);
+            let report = runner.run(|x: &[f64]| Some(rastrigin(x))).unwrap();
+            restarts.push(runner.optimizer().restarts());
+            if report.stop_reason == StopReason::TargetReached {
+                successes += 1;
+                let best = report.best.unwrap();
+                assert!(best.x.iter().all(|v| (v - SHIFT).abs() < 1e-4));
+            }
+        }
+        assert!(
+            successes >= 8,
+            "{successes}/10 successes, restarts {restarts:?}"
+        );
+    }
+
+    #[test]
+    fn restarts_double_the_population() {
+        let mut c = CmaesConfig::in_bounds(Bounds::uniform(4, -5.12, 5.12).unwrap()).unwrap();
+        c.max_restarts = 3;
+        c.tol_fun = 1e-6;
+        let mut runner = Runner::new(Cmaes::new(c, 1).unwrap()).with_direction(Direction::Minimize);
+        let report = runner.run(|x: &[f64]| Some(rastrigin(x))).unwrap();
+        assert!(matches!(report.stop_reason, StopReason::Finished(_)));
+        let runs = runner.optimizer().runs();
+        assert_eq!(
+            runs.iter().map(|r| r.population_size).collect::<Vec<_>>(),
+            vec![8, 16, 32, 64]
+        );
+        assert!(
+            runs.windows(2)
+                .all(|w| w[0].end_generation == w[1].start_generation)
+        );
+        assert_eq!(runs.last().unwrap().end_generation, report.generations);
+        let evals: u64 = runs
+            .iter()
+            .map(|r| (r.end_generation - r.start_generation) * r.population_size as u64)
+            .sum();
+        assert_eq!(evals, report.evaluations);
+        assert_eq!(runner.optimizer().restarts(), 3);
+    }
+
+    #[test]
+    fn optimum_on_the_boundary() {
+        let bounds = Bounds::uniform(4, -1.0, 1.0).unwrap();
+        let outside = AtomicBool::new(false);
+        let mut c = CmaesConfig::in_bounds(bounds.clone()).unwrap();
+        c.max_restarts = 0;
+        let report = Runner::new(Cmaes::new(c, 3).unwrap())
+            .with_direction(Direction::Minimize)
+            .with_max_evaluations(100_000)
+            .run(|x: &[f64]| {
+                if !bounds.contains(x) {
+                    outside.store(true, Ordering::SeqCst);
+                }
+                Some(x.iter().map(|v| (v - 2.0).powi(2)).sum::<f64>())
+            })
+            .unwrap();
+        assert!(
+            !outside.load(Ordering::SeqCst),
+            "a candidate outside the bounds was evaluated"
+        );
+        let best = report.best.unwrap();
+        assert!((best.objective - 4.0).abs() < 1e-10, "{}", best.objective);
+        assert!(
+            best.x.iter().all(|&v| v == 1.0 || (v - 1.0).abs() < 1e-10),
+            "{:?}",
+            best.x
+        );
+        // One-sided bound in one coordinate, optimum partly on it.
+        let b = Bounds::new(vec![0.5, f64::NEG_INFINITY, 0.0], vec![f64::INFINITY; 3]).unwrap();
+        let mut c = CmaesConfig::new(vec![1.0, 1.0, 1.0], vec![0.3; 3]);
+        c.bounds = Some(b);
+        let report = minimise(
+            Cmaes::new(c, 0).unwrap(),
+            sphere,
+            Some(0.25 + 1e-12),
+            100_000,
+        );
+        assert_eq!(report.stop_reason, StopReason::TargetReached);
+    }
+
+    #[test]
+    fn failing_region_scores_worst_and_run_completes() {
+        let mut c = CmaesConfig::new(vec![2.0; 4], vec![1.0; 4]);
+        c.max_restarts = 0;
+        let report = Runner::new(Cmaes::new(c, 8).unwrap())
+            .with_direction(Direction::Minimize)
+            .with_max_evaluations(200_000)
+            .run(|x: &[f64]| (x[0] > -0.3 && x[1] < 2.5).then(|| sphere(x)))
+            .unwrap();
+        assert!(matches!(report.stop_reason, StopReason::Finished(_)));
+        assert!(report.failures > 0);
+        let best = report.best.unwrap();
+        assert!(best.objective < 1e-8, "{}", best.objective);
+        // Everything failing: the run still ends (through restarts) without panicking.
+        let mut c = CmaesConfig::new(vec![0.0; 4], vec![1.0; 4]);
+        c.max_restarts = 2;
+        let report = Runner::new(Cmaes::new(c, 1).unwrap())
+            .with_max_evaluations(50_000)
+            .run(|_: &[f64]| None)
+            .unwrap();
+        assert_eq!(report.failures, report.evaluations);
+        assert!(report.best.is_none());
+    }
+
+    fn small_run(seed: u64) -> Report {
+        let mut c = CmaesConfig::in_bounds(Bounds::uniform(5, -5.12, 5.12).unwrap()).unwrap();
+        c.tol_fun = 1e-4;
+        c.max_restarts = 2;
+        Runner::new(Cmaes::new(c, seed).unwrap())
+            .with_direction(Direction::Minimize)
+            .with_max_evaluations(20_000)
+            .run(|x: &[f64]| (x[2] < 4.0).then(|| rastrigin(x)))
+            .unwrap()
+    }
+
+    #[test]
+    fn identical_across_thread_counts() {
+        let in_pool = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| small_run(42))
+        };
+        let one = serde_json::to_string(&in_pool(1)).unwrap();
+        let four = serde_json::to_string(&in_pool(4)).unwrap();
+        assert_eq!(one, four);
+        assert_ne!(one, serde_json::to_string(&small_run(43)).unwrap());
+    }
+
+    #[test]
+    fn state_round_trips_through_json_exactly() {
+        let mut c = CmaesConfig::in_bounds(Bounds::uniform(4, -5.12, 5.12).unwrap()).unwrap();
+        c.max_restarts = 3;
+        let mut cm = Cmaes::new(c, 5).unwrap();
+        for _ in 0..40 {
+            let xs = cm.ask();
+            let scores: Vec<f64> = xs.iter().map(|x| -rastrigin(x)).collect();
+            cm.tell(&xs, &scores);
+        }
+        let json = serde_json::to_string(&cm).unwrap();
+        let back: Cmaes = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, cm);
+        assert_eq!(serde_json::to_string(&back).unwrap(), json);
+        assert_eq!(back.ask(), cm.ask());
+    }
+
+    #[test]
+    fn resume_after_kill_matches_uninterrupted_run() {
+        let dir = std::env::temp_dir().join(format!("gsim-cmaes-resume-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let full = small_run(7);
+        let full_json = serde_json::to_string(&full).unwrap();
+        let objective = |x: &[f64]| (x[2] < 4.0).then(|| rastrigin(x));
+        // Kill points: early, and just after the first restart.
+        let mut c = CmaesConfig::in_bounds(Bounds::uniform(5, -5.12, 5.12).unwrap()).unwrap();
+        c.tol_fun = 1e-4;
+        c.max_restarts = 2;
+        let mut probe = Runner::new(Cmaes::new(c.clone(), 7).unwrap())
+            .with_direction(Direction::Minimize)
+            .with_max_evaluations(20_000);
+        probe.run(objective).unwrap();
+        let first_restart = probe.optimizer().runs()[0].end_generation;
+        for k in [1, 13, first_restart, first_restart + 1] {
+            let path = dir.join(format!("cma-{k}.json"));
+            let flag = std::sync::Arc::new(AtomicBool::new(false));
+            let f2 = flag.clone();
+            let stopped = Runner::new(Cmaes::new(c.clone(), 7).unwrap())
+                .with_direction(Direction::Minimize)
+                .with_max_evaluations(20_000)
+                .with_checkpoint(&path)
+                .with_interrupt(flag)
+                .with_progress(move |p| {
+                    if p.generation == k {
+                        f2.store(true, Ordering::SeqCst);
+                    }
+                })
+                .run(objective)
+                .unwrap();
+            assert_eq!(stopped.stop_reason, StopReason::Interrupted);
+            assert_eq!(stopped.generations, k);
+            let mut resumed = Runner::<Cmaes>::resume(&path).unwrap();
+            let report = resumed.run(objective).unwrap();
+            assert_eq!(
+                serde_json::to_string(&report).unwrap(),
+                full_json,
+                "resumed after {k}"
+            );
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

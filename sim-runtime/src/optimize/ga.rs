@@ -1,0 +1,733 @@
+//! The genetic algorithm of the thesis (Appendix D, Matlab), transcribed
+//! exactly and generalised from 4 genes to any number.
+//!
+//! This is the method whose results the thesis reports, so it is kept
+//! bit-for-bit faithful to the Matlab listing where that is well defined, and
+//! every place where the listing is ambiguous or cannot work (non-positive
+//! fitness, failed simulations, roundoff in the cumulative sum) is resolved
+//! in a documented way that reduces to the listing in the thesis's own
+//! setting (all fitnesses positive). The algorithm, per generation `gen =
+//! 1..maxgens`:
+//!
+//! 1. The population is `.25*rand` (genes uniform in `[0, 0.25]`) in
+//!    generation 1, the previous generation's `newpop` afterwards.
+//! 2. Every individual is evaluated (the fitness, `velocity`).
+//! 3. `relfit = velocity/sum(velocity)`, `cumfit = cumsum(relfit)`.
+//! 4. The best individual (the last of the maxima, as Matlab's stable
+//!    ascending `sort` puts it at `b(popsize)`) is copied unaltered into
+//!    `newpop(1)`.
+//! 5. For `i = 2..popsize` a parent is drawn by roulette wheel with `x =
+//!    rand` (see [`GeneticAlgorithm`] for the exact interval rule) and mutated
+//!    gene-wise: `gene + m*k*s`, `k` uniform in `{0,1,2,3}` (`randint(1,n,[0,3])`)
+//!    and `s` uniform in `{−1, +1}` (`randsrc`). The step `m` is `m1 = .00859`
+//!    while `gen < maxgens/3`, `m2 = .00234` while `gen < maxgens/1.5`, then
+//!    `m3 = .00118` ([`mutation_step`]).
+//!
+//! The overall best is tracked by the [`Runner`](super::Runner). There is no
+//! crossover in the thesis's algorithm.
+
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+use super::bounds::{Bounds, ConfigError};
+use super::random::stream;
+use super::{Optimizer, exact};
+
+const PURPOSE_INIT: u64 = 0x6741_0001;
+const PURPOSE_SELECT: u64 = 0x6741_0002;
+const PURPOSE_MUTATE: u64 = 0x6741_0003;
+
+/// Settings of the thesis GA. [`GaConfig::thesis`] gives the thesis's values.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GaConfig {
+    /// `popsize`, 200 in the thesis.
+    pub population_size: usize,
+    /// `maxgens`, 2000 in the thesis. The algorithm finishes after this many
+    /// generations, and the mutation schedule is in thirds of it.
+    pub max_generations: u64,
+    /// `[m1, m2, m3]`, `[.00859, .00234, .00118]` in the thesis (seconds,
+    /// for muscle timing genes).
+    #[serde(with = "exact")]
+    pub mutation_steps: [f64; 3],
+    /// Lower corner of the uniform initial population, 0 for every gene in
+    /// the thesis.
+    #[serde(with = "exact")]
+    pub init_lower: Vec<f64>,
+    /// Upper corner of the uniform initial population, 0.25 for every gene in
+    /// the thesis. Its length is the number of genes.
+    #[serde(with = "exact")]
+    pub init_upper: Vec<f64>,
+    /// Optional bounds; genes are clamped into them after mutation (and the
+    /// initial population is clamped too). The thesis has none (its onsets
+    /// cannot be negative only by the objective's construction); a caller
+    /// that wants "onsets ≥ 0" passes a lower bound of 0 and an upper bound
+    /// of +∞.
+    pub bounds: Option<Bounds>,
+    /// How much weight the worst individual keeps when fitnesses must be
+    /// shifted to make them positive, as a fraction of the generation's
+    /// fitness range (see [`selection_weights`]). Default `1e-3`.
+    #[serde(with = "exact")]
+    pub shift_fraction: f64,
+}
+
+impl GaConfig {
+    /// The thesis's settings for `genes` genes: population 200, 2000
+    /// generations, steps `.00859/.00234/.00118`, genes initially uniform in
+    /// `[0, 0.25]`, no bounds.
+    pub fn thesis(genes: usize) -> Self {
+        GaConfig {
+            population_size: 200,
+            max_generations: 2000,
+            mutation_steps: [0.00859, 0.00234, 0.00118],
+            init_lower: vec![0.0; genes],
+            init_upper: vec![0.25; genes],
+            bounds: None,
+            shift_fraction: 1e-3,
+        }
+    }
+
+    /// Number of genes.
+    pub fn genes(&self) -> usize {
+        self.init_upper.len()
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let n = self.genes();
+        if n == 0 {
+            return Err(ConfigError::invalid("genes", "at least one gene is needed"));
+        }
+        if self.init_lower.len() != n {
+            return Err(ConfigError::DimensionMismatch {
+                what: "init_lower",
+                expected: n,
+                found: self.init_lower.len(),
+            });
+        }
+        if self
+            .init_lower
+            .iter()
+            .zip(&self.init_upper)
+            .any(|(lo, hi)| !(lo.is_finite() && hi.is_finite() && lo <= hi))
+        {
+            return Err(ConfigError::invalid(
+                "initial range",
+                "needs finite init_lower <= init_upper",
+            ));
+        }
+        if self.population_size == 0 {
+            return Err(ConfigError::invalid(
+                "population_size",
+                "must be at least 1",
+            ));
+        }
+        if self.max_generations == 0 {
+            return Err(ConfigError::invalid(
+                "max_generations",
+                "must be at least 1",
+            ));
+        }
+        if self
+            .mutation_steps
+            .iter()
+            .any(|m| !(m.is_finite() && *m >= 0.0))
+        {
+            return Err(ConfigError::invalid(
+                "mutation_steps",
+                "must be finite and non-negative",
+            ));
+        }
+        if !(self.shift_fraction.is_finite() && self.shift_fraction > 0.0) {
+            return Err(ConfigError::invalid(
+                "shift_fraction",
+                "must be finite and positive",
+            ));
+        }
+        if let Some(b) = &self.bounds
+            && b.dimension() != n
+        {
+            return Err(ConfigError::DimensionMismatch {
+                what: "bounds",
+                expected: n,
+                found: b.dimension(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The thesis GA as an ask/tell [`Optimizer`].
+///
+/// Generation `g` (1-based, as in Matlab) asks for the population `g` and,
+/// when told its fitnesses, breeds population `g + 1`. After `max_generations`
+/// generations it reports itself [finished](Optimizer::finished).
+///
+/// Choices where the Matlab listing is ambiguous or undefined:
+///
+/// * **Fitness for selection.** Fitness-proportional selection needs
+///   positive fitness; the thesis assumes speeds are positive. The weights
+///   are given by [`selection_weights`]: the scores themselves when every
+///   successful score is positive (exactly the thesis), otherwise the scores
+///   shifted by the generation's minimum so that the worst successful
+///   individual keeps a small positive weight. Failed evaluations
+///   (score −∞) get weight 0 and are never selected as parents; if every
+///   evaluation failed, parents are drawn uniformly. Under
+///   [`Direction::Minimize`](super::Direction::Minimize) the scores are the
+///   negated objective values, so the shifted rule is the one that applies.
+/// * **Roulette wheel.** With `x = rand` in `[0, 1)`, the parent is
+///   individual 1 if `x < cumfit(1)`, else the *last* `j ≥ 2` with
+///   `cumfit(j−1) <= x <= cumfit(j)` (the Matlab loop does not break, so a
+///   later match overwrites an earlier one, which matters when `x` equals a
+///   `cumfit` value). Zero-weight individuals are skipped. When no interval
+///   contains `x` (roundoff leaves `cumfit(end) < 1`, where Matlab leaves the
+///   parent unset) the last individual with non-zero weight is chosen.
+///   `sum` and `cumsum` are sequential left-to-right sums.
+/// * **Elitism.** The best individual is the last of the maxima (Matlab's
+///   `sort` is stable and ascending, and `b(popsize)` is taken); failed
+///   individuals are worst. It is re-evaluated every generation, as in the
+///   listing.
+/// * **Mutation** adds `(m*k)*s` with `k` uniform in `{0,1,2,3}` and `s = ±1`,
+///   independently for every gene; `k = 0` (probability 1/4) leaves the gene
+///   unchanged. Then the gene is clamped into the optional bounds.
+/// * **Randomness.** The initial individual `i` uses the stream `(seed, 0,
+///   init, i)`; in generation `g` the roulette draw of child `i` uses `(seed,
+///   g, select, i)` and its mutation `(seed, g, mutate, i)` (see
+///   [`random`](super::random)). The sequence of numbers therefore differs
+///   from Matlab's single generator, as it must for thread-independence.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GeneticAlgorithm {
+    config: GaConfig,
+    seed: u64,
+    generation: u64,
+    #[serde(with = "exact")]
+    population: Vec<Vec<f64>>,
+}
+
+impl GeneticAlgorithm {
+    /// The GA with its initial population (generation 1), drawn from `seed`.
+    ///
+    /// # Errors
+    ///
+    /// If the configuration is inconsistent (no genes, mismatched lengths,
+    /// empty population, negative steps, ...).
+    pub fn new(config: GaConfig, seed: u64) -> Result<Self, ConfigError> {
+        config.validate()?;
+        let population = (0..config.population_size)
+            .map(|i| {
+                let mut rng = stream(seed, 0, PURPOSE_INIT, i as u64);
+                let mut x: Vec<f64> = config
+                    .init_lower
+                    .iter()
+                    .zip(&config.init_upper)
+                    .map(|(&lo, &hi)| lo + (hi - lo) * rng.random::<f64>())
+                    .collect();
+                if let Some(b) = &config.bounds {
+                    b.clamp(&mut x);
+                }
+                x
+            })
+            .collect();
+        Ok(GeneticAlgorithm {
+            config,
+            seed,
+            generation: 1,
+            population,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &GaConfig {
+        &self.config
+    }
+
+    /// The master seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// The (1-based) generation of the population that is asked next.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// The population that is asked next.
+    pub fn population(&self) -> &[Vec<f64>] {
+        &self.population
+    }
+
+    /// The mutation step used when breeding from generation `generation`.
+    pub fn mutation_step(&self, generation: u64) -> f64 {
+        mutation_step(
+            self.config.mutation_steps,
+            generation,
+            self.config.max_generations,
+        )
+    }
+}
+
+/// The thesis's mutation schedule: `m1` if `gen < maxgens/3`, `m2` if
+/// `maxgens/3 <= gen < maxgens/1.5`, `m3` otherwise, with the divisions done
+/// in `f64` as Matlab does. For 2000 generations: `m1` for generations
+/// 1–666, `m2` for 667–1333, `m3` for 1334–2000.
+pub fn mutation_step(steps: [f64; 3], generation: u64, max_generations: u64) -> f64 {
+    let g = generation as f64;
+    let max = max_generations as f64;
+    if g < max / 3.0 {
+        steps[0]
+    } else if g < max / 1.5 {
+        steps[1]
+    } else {
+        steps[2]
+    }
+}
+
+/// The roulette-wheel weights of a generation's scores (higher is better,
+/// `f64::NEG_INFINITY` for failures).
+///
+/// * Every successful score positive (the thesis's assumption): the weights
+///   are the scores, unchanged, and failures weigh 0.
+/// * Otherwise the successful scores are shifted: `w = score − min + δ` with
+///   `min` the generation's lowest successful score and `δ = shift_fraction
+///   × (max − min)` (or `δ = 1` when all successful scores are equal), so the
+///   worst successful individual keeps the small relative weight
+///   `≈ shift_fraction`; failures weigh 0.
+/// * No success at all: every weight is 1 (uniform selection).
+pub fn selection_weights(scores: &[f64], shift_fraction: f64) -> Vec<f64> {
+    let ok = |s: &f64| s.is_finite();
+    let mut finite = scores.iter().copied().filter(ok).peekable();
+    if finite.peek().is_none() {
+        return vec![1.0; scores.len()];
+    }
+    let (min, max) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| {
+        (lo.min(s), hi.max(s))
+    });
+    if min > 0.0 {
+        return scores
+            .iter()
+            .map(|&s| if ok(&s) { s } else { 0.0 })
+            .collect();
+    }
+    let range = max - min;
+    let delta = if range > 0.0 {
+        shift_fraction * range
+    } else {
+        1.0
+    };
+    scores
+        .iter()
+        .map(|&s| if ok(&s) { s - min + delta } else { 0.0 })
+        .collect()
+}
+
+/// Matlab's `cumsum(velocity / sum(velocity))`, summed left to right.
+fn cumulative_fitness(weights: &[f64]) -> Vec<f64> {
+    let total: f64 = weights.iter().fold(0.0, |a, &w| a + w);
+    let mut acc = 0.0;
+    weights
+        .iter()
+        .map(|&w| {
+            acc += w / total;
+            acc
+        })
+        .collect()
+}
+
+/// The roulette-wheel rule of the listing (0-based indices here): see
+/// [`GeneticAlgorithm`].
+fn select_parent(cumfit: &[f64], weights: &[f64], x: f64) -> usize {
+    if weights[0] > 0.0 && x < cumfit[0] {
+        return 0;
+    }
+    for j in (1..cumfit.len()).rev() {
+        if weights[j] > 0.0 && x <= cumfit[j] && x >= cumfit[j - 1] {
+            return j;
+        }
+    }
+    // x beyond every interval (roundoff): the last selectable individual.
+    weights
+        .iter()
+        .rposition(|&w| w > 0.0)
+        .unwrap_or(weights.len() - 1)
+}
+
+/// Index of the last maximum (Matlab's `b(popsize)` after `sort`).
+fn elite_index(scores: &[f64]) -> usize {
+    let mut best = 0;
+    for (i, &s) in scores.iter().enumerate() {
+        if s >= scores[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+impl Optimizer for GeneticAlgorithm {
+    fn dimension(&self) -> usize {
+        self.config.genes()
+    }
+
+    fn ask(&self) -> Vec<Vec<f64>> {
+        self.population.clone()
+    }
+
+    fn tell(&mut self, candidates: &[Vec<f64>], scores: &[f64]) {
+        let n = self.population.len();
+        assert_eq!(scores.len(), n, "one score per individual");
+        debug_assert_eq!(candidates, self.population.as_slice());
+        // NaN cannot come from the Runner; treat it as a failure anyway.
+        let scores: Vec<f64> = scores
+            .iter()
+            .map(|&s| if s.is_nan() { f64::NEG_INFINITY } else { s })
+            .collect();
+        let generation = self.generation;
+        let weights = selection_weights(&scores, self.config.shift_fraction);
+        let cumfit = cumulative_fitness(&weights);
+        let m = self.mutation_step(generation);
+        let mut newpop = Vec::with_capacity(n);
+        newpop.push(self.population[elite_index(&scores)].clone());
+        for i in 1..n {
+            let x = stream(self.seed, generation, PURPOSE_SELECT, i as u64).random::<f64>();
+            let parent = select_parent(&cumfit, &weights, x);
+            let mut rng = stream(self.seed, generation, PURPOSE_MUTATE, i as u64);
+            let mut child = self.population[parent].clone();
+            for gene in &mut child {
+                let k = rng.random_range(0..4u32) as f64;
+                let s = if rng.random::<bool>() { 1.0 } else { -1.0 };
+                *gene += m * k * s;
+            }
+            if let Some(b) = &self.config.bounds {
+                b.clamp(&mut child);
+            }
+            newpop.push(child);
+        }
+        self.population = newpop;
+        self.generation += 1;
+    }
+
+    fn finished(&self) -> Option<String> {
+        (self.generation > self.config.max_generations).then(|| {
+            format!(
+                "completed the {} generations of the thesis schedule",
+                self.config.max_generations
+            )
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::optimize::{Direction, Limits, Runner, StopReason};
+
+    fn peak(x: &[f64]) -> f64 {
+        10.0 - x.iter().map(|v| (v - 0.1).powi(2)).sum::<f64>()
+    }
+
+    /// The thesis's GA with its own settings (200 × 2000) finds the peak.
+    /// (Over seeds 1–3 and 2024 the worst observed gene error was 2.1e-3 and
+    /// the worst objective deficit 7.3e-6, both with 8 genes: fitness-
+    /// proportional selection on values all close to 10 is weak, so progress
+    /// comes mostly from elitism.)
+    #[test]
+    fn thesis_settings_find_the_peak() {
+        for genes in [4, 8] {
+            let ga = GeneticAlgorithm::new(GaConfig::thesis(genes), 2024).unwrap();
+            let report = Runner::new(ga).run(|x: &[f64]| Some(peak(x))).unwrap();
+            assert!(matches!(report.stop_reason, StopReason::Finished(_)));
+            assert_eq!(report.generations, 2000);
+            assert_eq!(report.evaluations, 400_000);
+            let best = report.best.unwrap();
+            for v in &best.x {
+                assert!((v - 0.1).abs() < 3e-3, "genes {genes}: {:?}", best.x);
+            }
+            assert!(
+                best.objective > 10.0 - genes as f64 * 4e-6,
+                "{}",
+                best.objective
+            );
+        }
+    }
+
+    /// Negative fitness everywhere takes the shifted-selection path.
+    #[test]
+    fn negative_fitness_is_shifted_and_optimised() {
+        let mut config = GaConfig::thesis(4);
+        config.max_generations = 300;
+        let ga = GeneticAlgorithm::new(config, 7).unwrap();
+        let report = Runner::new(ga)
+            .with_direction(Direction::Minimize)
+            .run(|x: &[f64]| Some(x.iter().map(|v| (v - 0.1).powi(2)).sum::<f64>() + 1.0))
+            .unwrap();
+        let best = report.best.unwrap();
+        assert!(best.objective < 1.0 + 1e-4, "{}", best.objective);
+    }
+
+    #[test]
+    fn mutation_schedule_is_in_thirds() {
+        let s = [1.0, 2.0, 3.0];
+        let at = |g| mutation_step(s, g, 2000);
+        assert_eq!(
+            (at(1), at(666), at(667), at(1333), at(1334), at(2000)),
+            (1.0, 1.0, 2.0, 2.0, 3.0, 3.0)
+        );
+        // Exact thirds: maxgens/3 = 3 and maxgens/1.5 = 6 belong to the next step.
+        let at9 = |g| mutation_step(s, g, 9);
+        let steps: Vec<f64> = (1..=9).map(at9).collect();
+        assert_eq!(steps, vec![1.0, 1.0, 2.0, 2.0, 2.0, 3.0, 3.0, 3.0, 3.0]);
+        let ga = GeneticAlgorithm::new(GaConfig::thesis(4), 0).unwrap();
+        assert_eq!(ga.mutation_step(1), 0.00859);
+        assert_eq!(ga.mutation_step(700), 0.00234);
+        assert_eq!(ga.mutation_step(1999), 0.00118);
+    }
+
+    /// Breeding from a uniform population shows the mutation steps: every
+    /// gene moves by m·k with k in {-3..3}, P(0) = 1/4, P(±k) = 1/8, and the
+    /// elite is copied unaltered.
+    #[test]
+    fn mutation_steps_have_the_thesis_distribution() {
+        for (generation, m) in [
+            (1, 0.00859),
+            (666, 0.00859),
+            (667, 0.00234),
+            (1333, 0.00234),
+            (1334, 0.00118),
+            (2000, 0.00118),
+        ] {
+            let mut config = GaConfig::thesis(4);
+            config.population_size = 4001;
+            let mut ga = GeneticAlgorithm::new(config, generation).unwrap();
+            ga.generation = generation;
+            ga.population = vec![vec![0.1; 4]; 4001];
+            let mut scores = vec![30.0; 4001];
+            scores[17] = 31.0; // elite
+            ga.population[17] = vec![0.2; 4];
+            let candidates = ga.population.clone();
+            ga.tell(&candidates, &scores);
+            assert_eq!(ga.population[0], vec![0.2; 4]);
+            let mut counts = [0usize; 7];
+            for child in &ga.population[1..] {
+                for &v in child {
+                    // Children of the elite (weight 31/120031) are rare; skip them.
+                    let base = if (v - 0.2).abs() < 0.05 { 0.2 } else { 0.1 };
+                    let k = (v - base) / m;
+                    let r = k.round();
+                    assert!(
+                        (k - r).abs() < 1e-9 && r.abs() <= 3.0,
+                        "generation {generation}: delta {} is not m*k",
+                        v - base
+                    );
+                    counts[(r + 3.0) as usize] += 1;
+                }
+            }
+            let total = 4000.0 * 4.0;
+            for (i, &c) in counts.iter().enumerate() {
+                let p = if i == 3 { 0.25 } else { 0.125 };
+                assert!(
+                    (c as f64 / total - p).abs() < 0.015,
+                    "generation {generation}: k={} frequency {}",
+                    i as i32 - 3,
+                    c as f64 / total
+                );
+            }
+            // The exact arithmetic of the listing: parent + (m*k)*s.
+            assert!(ga.population[1..].iter().flatten().all(|&v| {
+                let base = if (v - 0.2).abs() < 0.05 { 0.2 } else { 0.1 };
+                (-3..=3).any(|k| v == base + m * (k as f64).abs() * (k as f64).signum())
+            }));
+        }
+    }
+
+    /// A literal transcription of the Matlab selection loop (1-based).
+    fn matlab_parent(cumfit: &[f64], x: f64) -> Option<usize> {
+        let popsize = cumfit.len();
+        let mut parent = None;
+        for j in 2..=popsize {
+            if x < cumfit[0] {
+                parent = Some(1);
+            } else if x <= cumfit[j - 1] && x >= cumfit[j - 2] {
+                parent = Some(j);
+            }
+        }
+        parent
+    }
+
+    #[test]
+    fn roulette_matches_the_matlab_loop() {
+        for seed in 0..200 {
+            let mut r = stream(seed, 0, 0, 0);
+            let n = 2 + (seed as usize % 30);
+            let w: Vec<f64> = (0..n).map(|_| 30.0 + 10.0 * r.random::<f64>()).collect();
+            let cumfit = cumulative_fitness(&w);
+            let mut xs: Vec<f64> = (0..500).map(|_| r.random::<f64>()).collect();
+            xs.extend(cumfit.iter().copied()); // exact boundaries
+            xs.push(0.0);
+            for x in xs {
+                let ours = select_parent(&cumfit, &w, x);
+                match matlab_parent(&cumfit, x) {
+                    Some(j) => assert_eq!(ours + 1, j, "x = {x}"),
+                    None => assert_eq!(ours, n - 1),
+                }
+            }
+        }
+        // Roundoff quirk: x beyond cumfit(end) selects the last individual.
+        let cumfit = [0.5, 0.999_999_999];
+        assert_eq!(select_parent(&cumfit, &[1.0, 1.0], 0.999_999_999_5), 1);
+        assert_eq!(matlab_parent(&cumfit, 0.999_999_999_5), None);
+        // Zero weights (failures) are never selected.
+        let w = [0.0, 2.0, 0.0, 2.0, 0.0];
+        let cumfit = cumulative_fitness(&w);
+        for x in [0.0, 0.25, 0.5, 0.75, 0.999, 1.0] {
+            let p = select_parent(&cumfit, &w, x);
+            assert!(w[p] > 0.0, "x = {x} gave {p}");
+        }
+    }
+
+    #[test]
+    fn selection_weights_rules() {
+        let inf = f64::NEG_INFINITY;
+        assert_eq!(
+            selection_weights(&[3.0, 1.0, 2.0], 1e-3),
+            vec![3.0, 1.0, 2.0]
+        );
+        assert_eq!(
+            selection_weights(&[3.0, inf, 2.0], 1e-3),
+            vec![3.0, 0.0, 2.0]
+        );
+        let w = selection_weights(&[-1.0, 1.0, 0.0, inf], 1e-3);
+        assert_eq!(w, vec![0.002, 2.002, 1.002, 0.0]);
+        assert_eq!(
+            selection_weights(&[-5.0, -5.0, inf], 1e-3),
+            vec![1.0, 1.0, 0.0]
+        );
+        assert_eq!(selection_weights(&[inf, inf], 1e-3), vec![1.0, 1.0]);
+        assert_eq!(elite_index(&[1.0, 3.0, 2.0, 3.0, inf]), 3);
+        assert_eq!(elite_index(&[inf, inf]), 1);
+    }
+
+    /// An objective that fails on part of the domain: failures are worst,
+    /// counted, and the run completes.
+    #[test]
+    fn failing_objective_completes() {
+        let mut config = GaConfig::thesis(4);
+        config.max_generations = 200;
+        let ga = GeneticAlgorithm::new(config, 3).unwrap();
+        let report = Runner::new(ga)
+            .run(|x: &[f64]| (x[0] <= 0.08).then(|| peak(x)))
+            .unwrap();
+        assert_eq!(report.generations, 200);
+        assert!(report.failures > 0);
+        let best = report.best.unwrap();
+        assert!(best.x[0] <= 0.08 && best.x[0] > 0.07, "{:?}", best.x);
+        assert!((peak(&best.x) - best.objective).abs() == 0.0);
+    }
+
+    #[test]
+    fn bounds_clamp_after_mutation() {
+        let mut config = GaConfig::thesis(4);
+        config.max_generations = 200;
+        config.bounds = Some(Bounds::new(vec![0.0; 4], vec![f64::INFINITY; 4]).unwrap());
+        let ga = GeneticAlgorithm::new(config, 1).unwrap();
+        // Optimum at negative onsets: the GA must stay at >= 0.
+        let mut runner = Runner::new(ga);
+        let report = runner
+            .run(|x: &[f64]| Some(10.0 - x.iter().map(|v| (v + 0.1).powi(2)).sum::<f64>()))
+            .unwrap();
+        assert!(
+            runner
+                .optimizer()
+                .population()
+                .iter()
+                .flatten()
+                .all(|&v| v >= 0.0)
+        );
+        let best = report.best.unwrap();
+        assert!(best.x.iter().all(|&v| v < 0.01), "{best:?}");
+    }
+
+    #[test]
+    fn config_validation() {
+        let mut c = GaConfig::thesis(4);
+        c.init_lower.pop();
+        assert!(GeneticAlgorithm::new(c, 0).is_err());
+        let mut c = GaConfig::thesis(4);
+        c.population_size = 0;
+        assert!(GeneticAlgorithm::new(c, 0).is_err());
+        assert!(GeneticAlgorithm::new(GaConfig::thesis(0), 0).is_err());
+        let mut c = GaConfig::thesis(4);
+        c.bounds = Some(Bounds::uniform(3, 0.0, 1.0).unwrap());
+        assert!(GeneticAlgorithm::new(c, 0).is_err());
+        let ga = GeneticAlgorithm::new(GaConfig::thesis(6), 0).unwrap();
+        assert_eq!(ga.population().len(), 200);
+        assert!(
+            ga.population()
+                .iter()
+                .flatten()
+                .all(|&v| (0.0..0.25).contains(&v))
+        );
+        assert_eq!(ga.dimension(), 6);
+    }
+
+    fn run_ga(seed: u64, gens: u64) -> crate::optimize::Report {
+        let mut config = GaConfig::thesis(5);
+        config.max_generations = gens;
+        config.population_size = 60;
+        let ga = GeneticAlgorithm::new(config, seed).unwrap();
+        Runner::new(ga)
+            .run(|x: &[f64]| (x[1] < 0.2).then(|| peak(x)))
+            .unwrap()
+    }
+
+    #[test]
+    fn identical_across_thread_counts() {
+        let in_pool = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| run_ga(99, 80))
+        };
+        let one = serde_json::to_string(&in_pool(1)).unwrap();
+        let four = serde_json::to_string(&in_pool(4)).unwrap();
+        assert_eq!(one, four);
+        assert_ne!(one, serde_json::to_string(&run_ga(100, 80)).unwrap());
+    }
+
+    #[test]
+    fn resume_after_kill_matches_uninterrupted_run() {
+        let dir = std::env::temp_dir().join(format!("gsim-ga-resume-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let full = serde_json::to_string(&run_ga(5, 60)).unwrap();
+        for k in [1u64, 17, 59] {
+            let path = dir.join(format!("ga-{k}.json"));
+            let snapshot = dir.join(format!("ga-{k}-at-kill.json"));
+            let mut config = GaConfig::thesis(5);
+            config.max_generations = 60;
+            config.population_size = 60;
+            let ga = GeneticAlgorithm::new(config, 5).unwrap();
+            // The "kill": copy the checkpoint as it is after generation k,
+            // then stop at once, mid-way through nothing.
+            let p2 = path.clone();
+            let s2 = snapshot.clone();
+            let _ = Runner::new(ga)
+                .with_checkpoint(&path)
+                .with_limits(Limits::default())
+                .with_progress(move |p| {
+                    if p.generation == k {
+                        std::fs::copy(&p2, &s2).unwrap();
+                    }
+                })
+                .run(|x: &[f64]| (x[1] < 0.2).then(|| peak(x)))
+                .unwrap();
+            let mut resumed = Runner::<GeneticAlgorithm>::resume(&snapshot).unwrap();
+            assert_eq!(resumed.generation(), k);
+            let report = resumed
+                .run(|x: &[f64]| (x[1] < 0.2).then(|| peak(x)))
+                .unwrap();
+            assert_eq!(
+                serde_json::to_string(&report).unwrap(),
+                full,
+                "resumed after {k}"
+            );
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,833 @@
+//! The [`Runner`] drives an ask/tell [`Optimizer`] against an objective:
+//! parallel evaluation, best-so-far tracking, limits, progress reporting and
+//! checkpoint/resume.
+//!
+//! Like egg's `Runner`, it is configured with limits and returns a [`Report`]
+//! with a [`StopReason`]. Every generation it asks the optimiser for a batch,
+//! evaluates the batch in parallel with rayon (results are collected in index
+//! order, so nothing depends on the number of threads), maps failures to the
+//! worst score, tells the optimiser, updates the best so far and the history,
+//! writes the checkpoint (if configured), calls the progress callback and
+//! checks the limits.
+//!
+//! A checkpoint holds the complete state: the optimiser (including its
+//! seed), the best so far, the history, the counters and the limits.
+//! [`Runner::resume`] continues from it; because all randomness is derived
+//! from (seed, generation, ...), a run killed at any point and resumed loses
+//! at most the generation in progress and ends with exactly the result of an
+//! uninterrupted run.
+
+use std::fs::{self, File};
+use std::io::{self, Write};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use rayon::prelude::*;
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+use super::{Direction, Optimizer, exact};
+
+/// What an objective may return. `None`, `Err(_)` and non-finite values all
+/// mean "this evaluation failed" and are scored as the worst possible value.
+pub trait ObjectiveValue {
+    /// The objective value, or `None` for a failed evaluation.
+    fn into_objective_value(self) -> Option<f64>;
+}
+
+impl ObjectiveValue for f64 {
+    fn into_objective_value(self) -> Option<f64> {
+        Some(self).filter(|v| v.is_finite())
+    }
+}
+
+impl ObjectiveValue for Option<f64> {
+    fn into_objective_value(self) -> Option<f64> {
+        self.filter(|v| v.is_finite())
+    }
+}
+
+impl<E> ObjectiveValue for Result<f64, E> {
+    fn into_objective_value(self) -> Option<f64> {
+        self.ok().filter(|v| v.is_finite())
+    }
+}
+
+/// When a run stops. `None` means no limit of that kind.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Limits {
+    /// Stop after this many generations.
+    pub max_generations: Option<u64>,
+    /// Budget of objective evaluations. Generations are never split: the run
+    /// stops before a generation whose batch would exceed the budget, so the
+    /// report never shows more evaluations than this.
+    pub max_evaluations: Option<u64>,
+    /// Stop as soon as the best objective is at least this good (≥ when
+    /// maximising, ≤ when minimising).
+    #[serde(with = "exact")]
+    pub target: Option<f64>,
+}
+
+/// Why a run stopped.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum StopReason {
+    /// [`Limits::max_generations`] reached.
+    MaxGenerations,
+    /// The next generation would exceed [`Limits::max_evaluations`].
+    MaxEvaluations,
+    /// [`Limits::target`] reached.
+    TargetReached,
+    /// The optimiser finished by itself ([`Optimizer::finished`]).
+    Finished(String),
+    /// The interrupt flag was raised ([`Runner::with_interrupt`]); the
+    /// checkpoint of the last completed generation is on disk.
+    Interrupted,
+}
+
+/// The best candidate found so far.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Best {
+    /// The controls.
+    #[serde(with = "exact")]
+    pub x: Vec<f64>,
+    /// Their objective value (in the objective's own units and sign).
+    #[serde(with = "exact")]
+    pub objective: f64,
+    /// The generation (1-based) in which it was evaluated.
+    pub generation: u64,
+    /// Its evaluation number (1-based, over the whole run).
+    pub evaluation: u64,
+}
+
+/// One entry of the per-generation history.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GenerationRecord {
+    /// Generation number (1-based).
+    pub generation: u64,
+    /// Evaluations so far, this generation included.
+    pub evaluations: u64,
+    /// Failed evaluations in this generation.
+    pub failures: u64,
+    /// Best objective of this generation (`None` if all failed).
+    #[serde(with = "exact")]
+    pub best: Option<f64>,
+    /// Best objective so far, this generation included.
+    #[serde(with = "exact")]
+    pub best_so_far: Option<f64>,
+}
+
+/// What the progress callback is told after each generation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Progress {
+    /// Generations completed.
+    pub generation: u64,
+    /// Evaluations so far.
+    pub evaluations: u64,
+    /// Failed evaluations so far.
+    pub failures: u64,
+    /// Best objective of the generation just completed.
+    pub generation_best: Option<f64>,
+    /// Best objective so far.
+    pub best: Option<f64>,
+}
+
+/// The outcome of [`Runner::run`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    /// Why the run stopped.
+    pub stop_reason: StopReason,
+    /// The best candidate (`None` if every evaluation failed).
+    pub best: Option<Best>,
+    /// Generations completed.
+    pub generations: u64,
+    /// Objective evaluations.
+    pub evaluations: u64,
+    /// Failed evaluations (`None`, `Err`, non-finite or panicked).
+    pub failures: u64,
+    /// One record per generation.
+    pub history: Vec<GenerationRecord>,
+}
+
+/// Errors of [`Runner::run`] and [`Runner::resume`]: checkpoint I/O only
+/// (failed evaluations are never errors).
+#[derive(Debug, thiserror::Error)]
+pub enum OptimizeError {
+    /// Reading or writing the checkpoint failed.
+    #[error("checkpoint {}: {source}", path.display())]
+    Io {
+        /// The checkpoint path.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: io::Error,
+    },
+    /// The checkpoint is not valid JSON for this optimiser.
+    #[error("checkpoint {}: {source}", path.display())]
+    Json {
+        /// The checkpoint path.
+        path: PathBuf,
+        /// The parse error.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// The file is not a checkpoint of a supported format version.
+    #[error("checkpoint {}: {message}", path.display())]
+    Format {
+        /// The checkpoint path.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+const CHECKPOINT_FORMAT: &str = "gsim-optimize-checkpoint";
+const CHECKPOINT_VERSION: u32 = 1;
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+struct RunState {
+    generation: u64,
+    evaluations: u64,
+    failures: u64,
+    best: Option<Best>,
+    history: Vec<GenerationRecord>,
+}
+
+#[derive(Serialize)]
+struct CheckpointRef<'a, O> {
+    format: &'a str,
+    version: u32,
+    direction: Direction,
+    limits: &'a Limits,
+    state: &'a RunState,
+    optimizer: &'a O,
+}
+
+#[derive(Deserialize)]
+struct Checkpoint<O> {
+    format: String,
+    version: u32,
+    direction: Direction,
+    limits: Limits,
+    state: RunState,
+    optimizer: O,
+}
+
+type ProgressFn<'a> = Box<dyn FnMut(&Progress) + 'a>;
+
+/// Drives an [`Optimizer`]: see the module documentation.
+///
+/// ```
+/// use sim_runtime::optimize::{GaConfig, GeneticAlgorithm, Runner, StopReason};
+///
+/// let mut config = GaConfig::thesis(4);
+/// config.max_generations = 30;
+/// let ga = GeneticAlgorithm::new(config, 42).unwrap();
+/// let report = Runner::new(ga)
+///     .with_progress(|p| eprintln!("gen {} best {:?}", p.generation, p.best))
+///     .run(|x: &[f64]| Some(10.0 - x.iter().map(|v| (v - 0.1).powi(2)).sum::<f64>()))
+///     .unwrap();
+/// assert!(matches!(report.stop_reason, StopReason::Finished(_)));
+/// assert_eq!(report.evaluations, 30 * 200);
+/// ```
+pub struct Runner<'a, O> {
+    optimizer: O,
+    direction: Direction,
+    limits: Limits,
+    state: RunState,
+    checkpoint: Option<PathBuf>,
+    progress: Option<ProgressFn<'a>>,
+    interrupt: Option<Arc<AtomicBool>>,
+    catch_panics: bool,
+}
+
+impl<'a, O: Optimizer> Runner<'a, O> {
+    /// A runner that maximises, with no limits, no checkpoint and no
+    /// progress callback. Without limits it runs until the optimiser
+    /// [finishes](Optimizer::finished) by itself.
+    pub fn new(optimizer: O) -> Self {
+        Runner {
+            optimizer,
+            direction: Direction::Maximize,
+            limits: Limits::default(),
+            state: RunState::default(),
+            checkpoint: None,
+            progress: None,
+            interrupt: None,
+            catch_panics: true,
+        }
+    }
+
+    /// Maximise (the default) or minimise. Do not change the direction of a
+    /// resumed run.
+    pub fn with_direction(mut self, direction: Direction) -> Self {
+        self.direction = direction;
+        self
+    }
+
+    /// Replaces all limits. A resumed run keeps the limits stored in its
+    /// checkpoint unless they are replaced here (which changes the result).
+    pub fn with_limits(mut self, limits: Limits) -> Self {
+        self.limits = limits;
+        self
+    }
+
+    /// Sets [`Limits::max_generations`].
+    pub fn with_max_generations(mut self, generations: u64) -> Self {
+        self.limits.max_generations = Some(generations);
+        self
+    }
+
+    /// Sets [`Limits::max_evaluations`].
+    pub fn with_max_evaluations(mut self, evaluations: u64) -> Self {
+        self.limits.max_evaluations = Some(evaluations);
+        self
+    }
+
+    /// Sets [`Limits::target`].
+    pub fn with_target(mut self, target: f64) -> Self {
+        self.limits.target = Some(target);
+        self
+    }
+
+    /// Writes the complete state to `path` after every generation,
+    /// atomically: to a temporary file in the same directory, fsync, rename
+    /// over `path`, fsync of the directory.
+    pub fn with_checkpoint(mut self, path: impl Into<PathBuf>) -> Self {
+        self.checkpoint = Some(path.into());
+        self
+    }
+
+    /// Calls `progress` after every generation (after the checkpoint is
+    /// written), e.g. to drive a progress bar.
+    pub fn with_progress(mut self, progress: impl FnMut(&Progress) + 'a) -> Self {
+        self.progress = Some(Box::new(progress));
+        self
+    }
+
+    /// Stops the run with [`StopReason::Interrupted`] after the generation
+    /// in progress when `flag` becomes true (e.g. from a Ctrl-C handler).
+    /// The flag is not reset by the runner.
+    pub fn with_interrupt(mut self, flag: Arc<AtomicBool>) -> Self {
+        self.interrupt = Some(flag);
+        self
+    }
+
+    /// Whether a panic in the objective counts as a failed evaluation (the
+    /// default, `true`; needs `panic = "unwind"`) or propagates.
+    pub fn with_catch_panics(mut self, catch: bool) -> Self {
+        self.catch_panics = catch;
+        self
+    }
+
+    /// Continues the run saved in the checkpoint at `path`: optimiser state,
+    /// best so far, history, counters, direction and limits. The runner keeps
+    /// checkpointing to the same path; the progress callback, interrupt flag
+    /// and panic policy are not saved and must be set again.
+    ///
+    /// # Errors
+    ///
+    /// If the file cannot be read or is not a checkpoint of this optimiser.
+    pub fn resume(path: impl AsRef<Path>) -> Result<Self, OptimizeError>
+    where
+        O: DeserializeOwned,
+    {
+        let path = path.as_ref().to_path_buf();
+        let text = fs::read_to_string(&path).map_err(|source| OptimizeError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let cp: Checkpoint<O> =
+            serde_json::from_str(&text).map_err(|source| OptimizeError::Json {
+                path: path.clone(),
+                source,
+            })?;
+        if cp.format != CHECKPOINT_FORMAT || cp.version != CHECKPOINT_VERSION {
+            return Err(OptimizeError::Format {
+                path,
+                message: format!(
+                    "format {:?} version {} (expected {CHECKPOINT_FORMAT:?} version {CHECKPOINT_VERSION})",
+                    cp.format, cp.version
+                ),
+            });
+        }
+        Ok(Runner {
+            optimizer: cp.optimizer,
+            direction: cp.direction,
+            limits: cp.limits,
+            state: cp.state,
+            checkpoint: Some(path),
+            progress: None,
+            interrupt: None,
+            catch_panics: true,
+        })
+    }
+
+    /// The optimiser in its current state.
+    pub fn optimizer(&self) -> &O {
+        &self.optimizer
+    }
+
+    /// Consumes the runner, returning the optimiser.
+    pub fn into_optimizer(self) -> O {
+        self.optimizer
+    }
+
+    /// The limits in force.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// Generations completed so far.
+    pub fn generation(&self) -> u64 {
+        self.state.generation
+    }
+
+    /// Evaluations so far.
+    pub fn evaluations(&self) -> u64 {
+        self.state.evaluations
+    }
+
+    /// The best candidate so far.
+    pub fn best(&self) -> Option<&Best> {
+        self.state.best.as_ref()
+    }
+
+    /// Runs generations until a limit is reached, the optimiser finishes or
+    /// the interrupt flag is raised. Can be called again (e.g. after raising
+    /// a limit) to continue.
+    ///
+    /// `objective` is called on each candidate, from several threads at once.
+    ///
+    /// # Errors
+    ///
+    /// Only if writing the checkpoint fails; the runner then holds the state
+    /// of the completed generation and `run` may be called again.
+    pub fn run<F, R>(&mut self, objective: F) -> Result<Report, OptimizeError>
+    where
+        O: Serialize,
+        F: Fn(&[f64]) -> R + Sync,
+        R: ObjectiveValue,
+    {
+        loop {
+            if let Some(reason) = self.stop_before_generation() {
+                return Ok(self.report(reason));
+            }
+            let candidates = self.optimizer.ask();
+            if candidates.is_empty() {
+                return Ok(self.report(StopReason::Finished(
+                    "the optimiser proposed no candidates".into(),
+                )));
+            }
+            if let Some(max) = self.limits.max_evaluations
+                && self.state.evaluations + candidates.len() as u64 > max
+            {
+                return Ok(self.report(StopReason::MaxEvaluations));
+            }
+            let catch = self.catch_panics;
+            let values: Vec<Option<f64>> = candidates
+                .par_iter()
+                .map(|x| evaluate(&objective, x, catch))
+                .collect();
+            let scores: Vec<f64> = values
+                .iter()
+                .map(|v| v.map_or(f64::NEG_INFINITY, |f| self.direction.score(f)))
+                .collect();
+            self.optimizer.tell(&candidates, &scores);
+            let generation_best = self.record(&candidates, &values);
+            self.write_checkpoint()?;
+            if let Some(progress) = self.progress.as_mut() {
+                progress(&Progress {
+                    generation: self.state.generation,
+                    evaluations: self.state.evaluations,
+                    failures: self.state.failures,
+                    generation_best,
+                    best: self.state.best.as_ref().map(|b| b.objective),
+                });
+            }
+            if self
+                .interrupt
+                .as_ref()
+                .is_some_and(|f| f.load(Ordering::SeqCst))
+            {
+                return Ok(self.report(StopReason::Interrupted));
+            }
+        }
+    }
+
+    /// The stop decision, a function of the saved state only (so that a
+    /// resumed run stops where the uninterrupted one would).
+    fn stop_before_generation(&self) -> Option<StopReason> {
+        if let (Some(target), Some(best)) = (self.limits.target, &self.state.best)
+            && !self.direction.is_better(target, best.objective)
+        {
+            return Some(StopReason::TargetReached);
+        }
+        if let Some(reason) = self.optimizer.finished() {
+            return Some(StopReason::Finished(reason));
+        }
+        if self
+            .limits
+            .max_generations
+            .is_some_and(|g| self.state.generation >= g)
+        {
+            return Some(StopReason::MaxGenerations);
+        }
+        if self
+            .limits
+            .max_evaluations
+            .is_some_and(|e| self.state.evaluations >= e)
+        {
+            return Some(StopReason::MaxEvaluations);
+        }
+        None
+    }
+
+    /// Updates counters, best so far and history; returns the generation's
+    /// best objective.
+    fn record(&mut self, candidates: &[Vec<f64>], values: &[Option<f64>]) -> Option<f64> {
+        let state = &mut self.state;
+        state.generation += 1;
+        let mut best_index: Option<usize> = None;
+        let mut failures = 0;
+        for (i, v) in values.iter().enumerate() {
+            match v {
+                None => failures += 1,
+                Some(f) => {
+                    if best_index.is_none_or(|b| self.direction.is_better(*f, values[b].unwrap())) {
+                        best_index = Some(i);
+                    }
+                }
+            }
+        }
+        let generation_best = best_index.map(|i| values[i].unwrap());
+        if let Some(i) = best_index {
+            let f = values[i].unwrap();
+            if state
+                .best
+                .as_ref()
+                .is_none_or(|b| self.direction.is_better(f, b.objective))
+            {
+                state.best = Some(Best {
+                    x: candidates[i].clone(),
+                    objective: f,
+                    generation: state.generation,
+                    evaluation: state.evaluations + i as u64 + 1,
+                });
+            }
+        }
+        state.evaluations += values.len() as u64;
+        state.failures += failures;
+        state.history.push(GenerationRecord {
+            generation: state.generation,
+            evaluations: state.evaluations,
+            failures,
+            best: generation_best,
+            best_so_far: state.best.as_ref().map(|b| b.objective),
+        });
+        generation_best
+    }
+
+    fn write_checkpoint(&self) -> Result<(), OptimizeError>
+    where
+        O: Serialize,
+    {
+        let Some(path) = &self.checkpoint else {
+            return Ok(());
+        };
+        let cp = CheckpointRef {
+            format: CHECKPOINT_FORMAT,
+            version: CHECKPOINT_VERSION,
+            direction: self.direction,
+            limits: &self.limits,
+            state: &self.state,
+            optimizer: &self.optimizer,
+        };
+        let bytes = serde_json::to_vec(&cp).map_err(|source| OptimizeError::Json {
+            path: path.clone(),
+            source,
+        })?;
+        write_atomic(path, &bytes).map_err(|source| OptimizeError::Io {
+            path: path.clone(),
+            source,
+        })
+    }
+
+    fn report(&self, stop_reason: StopReason) -> Report {
+        Report {
+            stop_reason,
+            best: self.state.best.clone(),
+            generations: self.state.generation,
+            evaluations: self.state.evaluations,
+            failures: self.state.failures,
+            history: self.state.history.clone(),
+        }
+    }
+}
+
+fn evaluate<F, R>(objective: &F, x: &[f64], catch: bool) -> Option<f64>
+where
+    F: Fn(&[f64]) -> R + Sync,
+    R: ObjectiveValue,
+{
+    if catch {
+        catch_unwind(AssertUnwindSafe(|| objective(x).into_objective_value())).unwrap_or(None)
+    } else {
+        objective(x).into_objective_value()
+    }
+}
+
+/// Writes `bytes` to `path` so that `path` always holds either the old or
+/// the new content: temporary file in the same directory, fsync, rename,
+/// fsync of the directory (Unix).
+fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let name = path.file_name().ok_or_else(|| {
+        io::Error::new(
+            io::ErrorKind::InvalidInput,
+            "checkpoint path has no file name",
+        )
+    })?;
+    let tmp = dir.join(format!(
+        ".{}.tmp-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let result = (|| {
+        let mut file = File::create(&tmp)?;
+        file.write_all(bytes)?;
+        file.sync_all()?;
+        drop(file);
+        fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+        return result;
+    }
+    #[cfg(unix)]
+    if let Ok(d) = File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::optimize::random::stream;
+    use rand::RngExt;
+
+    /// A deterministic toy optimiser: random search around the best point,
+    /// with a fixed batch size, finishing after `stop_after` generations.
+    #[derive(Serialize, Deserialize)]
+    struct Toy {
+        seed: u64,
+        generation: u64,
+        batch: usize,
+        stop_after: u64,
+        #[serde(with = "exact")]
+        centre: Vec<f64>,
+        #[serde(with = "exact")]
+        best_score: f64,
+    }
+
+    impl Optimizer for Toy {
+        fn dimension(&self) -> usize {
+            self.centre.len()
+        }
+        fn ask(&self) -> Vec<Vec<f64>> {
+            (0..self.batch)
+                .map(|k| {
+                    let mut r = stream(self.seed, self.generation, 0, k as u64);
+                    self.centre
+                        .iter()
+                        .map(|c| c + r.random_range(-0.5..0.5))
+                        .collect()
+                })
+                .collect()
+        }
+        fn tell(&mut self, candidates: &[Vec<f64>], scores: &[f64]) {
+            for (x, &s) in candidates.iter().zip(scores) {
+                if s > self.best_score {
+                    self.best_score = s;
+                    self.centre = x.clone();
+                }
+            }
+            self.generation += 1;
+        }
+        fn finished(&self) -> Option<String> {
+            (self.generation >= self.stop_after).then(|| "done".to_string())
+        }
+    }
+
+    fn toy(stop_after: u64) -> Toy {
+        Toy {
+            seed: 5,
+            generation: 0,
+            batch: 10,
+            stop_after,
+            centre: vec![3.0, -2.0],
+            best_score: f64::NEG_INFINITY,
+        }
+    }
+
+    fn sphere(x: &[f64]) -> f64 {
+        x.iter().map(|v| v * v).sum()
+    }
+
+    #[test]
+    fn limits_and_stop_reasons() {
+        let r = Runner::new(toy(1000))
+            .with_max_generations(7)
+            .run(|x: &[f64]| -sphere(x))
+            .unwrap();
+        assert_eq!(r.stop_reason, StopReason::MaxGenerations);
+        assert_eq!((r.generations, r.evaluations, r.history.len()), (7, 70, 7));
+
+        // Budget not a multiple of the batch: the last partial batch is not run.
+        let r = Runner::new(toy(1000))
+            .with_max_evaluations(95)
+            .run(|x: &[f64]| -sphere(x))
+            .unwrap();
+        assert_eq!(r.stop_reason, StopReason::MaxEvaluations);
+        assert_eq!(r.evaluations, 90);
+
+        let r = Runner::new(toy(4)).run(|x: &[f64]| -sphere(x)).unwrap();
+        assert_eq!(r.stop_reason, StopReason::Finished("done".into()));
+        assert_eq!(r.generations, 4);
+
+        let r = Runner::new(toy(1000))
+            .with_direction(Direction::Minimize)
+            .with_target(5.0)
+            .run(sphere)
+            .unwrap();
+        assert_eq!(r.stop_reason, StopReason::TargetReached);
+        assert!(r.best.unwrap().objective <= 5.0);
+    }
+
+    #[test]
+    fn best_history_and_directions_agree() {
+        let max = Runner::new(toy(30)).run(|x: &[f64]| -sphere(x)).unwrap();
+        let min = Runner::new(toy(30))
+            .with_direction(Direction::Minimize)
+            .run(sphere)
+            .unwrap();
+        let (bmax, bmin) = (max.best.unwrap(), min.best.unwrap());
+        assert_eq!(bmax.x, bmin.x);
+        assert_eq!(bmax.objective, -bmin.objective);
+        assert_eq!(
+            (bmax.generation, bmax.evaluation),
+            (bmin.generation, bmin.evaluation)
+        );
+        // best_so_far is monotone and ends at the best.
+        let h = &min.history;
+        assert!(
+            h.windows(2)
+                .all(|w| w[1].best_so_far.unwrap() <= w[0].best_so_far.unwrap())
+        );
+        assert_eq!(h.last().unwrap().best_so_far, Some(bmin.objective));
+        assert_eq!(sphere(&bmin.x), bmin.objective);
+    }
+
+    #[test]
+    fn failures_are_worst_and_counted() {
+        // Fails (in every supported way) on half of the domain.
+        let objective = |x: &[f64]| -> Result<f64, String> {
+            if x[0] > 3.2 {
+                Err("sim blew up".into())
+            } else if x[0] > 3.0 {
+                Ok(f64::NAN)
+            } else if x[1] > -1.8 {
+                panic!("objective panicked (expected in this test)")
+            } else {
+                Ok(-sphere(x))
+            }
+        };
+        let r = Runner::new(toy(40)).run(objective).unwrap();
+        assert_eq!(r.generations, 40);
+        assert!(r.failures > 0 && r.failures < r.evaluations);
+        assert_eq!(
+            r.failures,
+            r.history.iter().map(|g| g.failures).sum::<u64>()
+        );
+        let best = r.best.unwrap();
+        assert!(best.x[0] <= 3.0 && best.x[1] <= -1.8);
+
+        let all_fail = Runner::new(toy(3)).run(|_: &[f64]| None).unwrap();
+        assert_eq!(all_fail.failures, 30);
+        assert!(all_fail.best.is_none());
+        assert!(all_fail.history.iter().all(|g| g.best.is_none()));
+    }
+
+    #[test]
+    fn progress_and_interrupt() {
+        let flag = Arc::new(AtomicBool::new(false));
+        let mut seen = Vec::new();
+        let r = {
+            let flag2 = flag.clone();
+            let mut runner = Runner::new(toy(100))
+                .with_interrupt(flag.clone())
+                .with_progress(|p: &Progress| {
+                    seen.push((p.generation, p.evaluations, p.best));
+                    if p.generation == 5 {
+                        flag2.store(true, Ordering::SeqCst);
+                    }
+                });
+            runner.run(|x: &[f64]| -sphere(x)).unwrap()
+        };
+        assert_eq!(r.stop_reason, StopReason::Interrupted);
+        assert_eq!(r.generations, 5);
+        assert_eq!(seen.len(), 5);
+        assert_eq!(seen[4].1, 50);
+        assert_eq!(seen[4].2, r.best.map(|b| b.objective));
+    }
+
+    #[test]
+    fn checkpoint_resume_and_errors() {
+        let dir = std::env::temp_dir().join(format!("gsim-runner-test-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("toy.json");
+        let full = Runner::new(toy(25)).run(|x: &[f64]| -sphere(x)).unwrap();
+        let part = Runner::new(toy(25))
+            .with_checkpoint(&path)
+            .with_max_generations(9)
+            .run(|x: &[f64]| -sphere(x))
+            .unwrap();
+        assert_eq!(part.generations, 9);
+        let mut resumed = Runner::<Toy>::resume(&path)
+            .unwrap()
+            .with_limits(Limits::default());
+        assert_eq!(resumed.generation(), 9);
+        let rest = resumed.run(|x: &[f64]| -sphere(x)).unwrap();
+        assert_eq!(rest, full);
+        // No temporary files left behind.
+        let names: Vec<_> = fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("toy.json")]);
+
+        fs::write(&path, "{\"format\": 1}").unwrap();
+        assert!(matches!(
+            Runner::<Toy>::resume(&path),
+            Err(OptimizeError::Json { .. })
+        ));
+        assert!(matches!(
+            Runner::<Toy>::resume(dir.join("missing.json")),
+            Err(OptimizeError::Io { .. })
+        ));
+        let bad = Runner::new(toy(3)).with_checkpoint(dir.join("no-such-dir").join("x.json"));
+        assert!(matches!(bad.run_once(), Err(OptimizeError::Io { .. })));
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    impl Runner<'_, Toy> {
+        fn run_once(mut self) -> Result<Report, OptimizeError> {
+            self.run(|x: &[f64]| -sphere(x))
+        }
+    }
+}

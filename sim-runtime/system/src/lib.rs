@@ -1,0 +1,287 @@
+//! The interface between a model's equations and the runtime.
+//!
+//! Both back ends implement [`System`]: the code `codegen` emits for a bundled
+//! model, and the interpreter that runs any model file. The runtime (sim-runtime)
+//! sees only this trait — never a symbolic expression.
+//!
+//! Everything is slices of `f64` in a fixed layout described by [`ModelInfo`]:
+//!
+//! - input `x = [t, q (n_q), u (n_u), constants (n_c), inputs (n_i)]`;
+//! - right-hand side `[q̇ (n_q), u̇ (n_u), holding torques of the variant]`;
+//! - full evaluation: the right-hand side, then reactions, then outputs;
+//! - auxiliary values `[actuator velocities, lock values, actuator parameters]`
+//!   (see [`ModelInfo::aux_layout`]).
+//!
+//! Units are SI and radians. Calls never allocate: the caller owns a
+//! [`Scratch`] sized by [`System::scratch_len`].
+
+#![forbid(unsafe_code)]
+
+/// One lock of a variant.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LockInfo {
+    /// Lock name.
+    pub name: String,
+    /// Index (among the real speeds) of the speed it makes dependent.
+    pub speed: usize,
+    /// Index of the input that holds it (its value is solved, not given).
+    pub held_by: usize,
+}
+
+/// One constraint variant.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VariantInfo {
+    /// Variant name.
+    pub name: String,
+    /// Indices into [`ModelInfo::locks`] of the locks it holds.
+    pub locks: Vec<usize>,
+}
+
+/// One actuator (muscle torque generator), numbers resolved at evaluation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ActuatorInfo {
+    /// Name.
+    pub name: String,
+    /// Input it drives.
+    pub input: usize,
+    /// +1 or -1.
+    pub direction: f64,
+    /// Output cut to zero above `vmax`.
+    pub cutoff: bool,
+    /// Has a duration control.
+    pub has_duration: bool,
+}
+
+/// A named set of constant values.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParameterSetInfo {
+    /// Dotted name (`club.flexible`).
+    pub name: String,
+    /// `(constant index, value)`.
+    pub values: Vec<(usize, f64)>,
+}
+
+/// Names, sizes and defaults of a model.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ModelInfo {
+    /// Model name (its file stem).
+    pub name: String,
+    /// Generalized coordinates.
+    pub coordinates: Vec<String>,
+    /// Generalized speeds (real ones; auxiliary speeds are not state).
+    pub speeds: Vec<String>,
+    /// Constants.
+    pub constants: Vec<String>,
+    /// Default constant values.
+    pub constant_defaults: Vec<f64>,
+    /// Specified inputs.
+    pub inputs: Vec<String>,
+    /// Default input values.
+    pub input_defaults: Vec<f64>,
+    /// Reactions.
+    pub reactions: Vec<String>,
+    /// Outputs.
+    pub outputs: Vec<String>,
+    /// Locks.
+    pub locks: Vec<LockInfo>,
+    /// Variants.
+    pub variants: Vec<VariantInfo>,
+    /// The variant a simulation starts in.
+    pub initial_variant: usize,
+    /// Initial coordinates.
+    pub initial_q: Vec<f64>,
+    /// Initial speeds.
+    pub initial_u: Vec<f64>,
+    /// Actuators.
+    pub actuators: Vec<ActuatorInfo>,
+    /// Parameter sets.
+    pub parameter_sets: Vec<ParameterSetInfo>,
+}
+
+/// Where the auxiliary values are.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct AuxLayout {
+    /// Actuator velocities start here (one per actuator).
+    pub velocities: usize,
+    /// Lock values (what each dependent speed equals) start here.
+    pub lock_values: usize,
+    /// Actuator parameters `[peak, vmax, rise, shape]` per actuator start here.
+    pub actuator_params: usize,
+    /// Total length.
+    pub len: usize,
+}
+
+impl ModelInfo {
+    /// Length of the input vector `[t, q, u, constants, inputs]`.
+    pub fn n_inputs(&self) -> usize {
+        1 + self.coordinates.len() + self.speeds.len() + self.constants.len() + self.inputs.len()
+    }
+
+    /// Offset of the constants in the input vector.
+    pub fn constants_offset(&self) -> usize {
+        1 + self.coordinates.len() + self.speeds.len()
+    }
+
+    /// Offset of the specified inputs in the input vector.
+    pub fn inputs_offset(&self) -> usize {
+        self.constants_offset() + self.constants.len()
+    }
+
+    /// Length of the right-hand side of `variant`.
+    pub fn rhs_len(&self, variant: usize) -> usize {
+        self.coordinates.len() + self.speeds.len() + self.variants[variant].locks.len()
+    }
+
+    /// Length of the full evaluation of `variant`.
+    pub fn full_len(&self, variant: usize) -> usize {
+        self.rhs_len(variant) + self.reactions.len() + self.outputs.len()
+    }
+
+    /// Layout of the auxiliary values.
+    pub fn aux_layout(&self) -> AuxLayout {
+        let na = self.actuators.len();
+        let nl = self.locks.len();
+        AuxLayout { velocities: 0, lock_values: na, actuator_params: na + nl, len: na + nl + 4 * na }
+    }
+
+    /// Index of a variant by name.
+    pub fn variant(&self, name: &str) -> Option<usize> {
+        self.variants.iter().position(|v| v.name == name)
+    }
+
+    /// Index of an output by name.
+    pub fn output(&self, name: &str) -> Option<usize> {
+        self.outputs.iter().position(|v| v == name)
+    }
+
+    /// Index of a constant by name.
+    pub fn constant(&self, name: &str) -> Option<usize> {
+        self.constants.iter().position(|v| v == name)
+    }
+
+    /// Index of an input by name.
+    pub fn input(&self, name: &str) -> Option<usize> {
+        self.inputs.iter().position(|v| v == name)
+    }
+}
+
+/// Reusable working memory of one caller (one per thread).
+#[derive(Clone, Debug, Default)]
+pub struct Scratch(pub Vec<f64>);
+
+impl Scratch {
+    /// Scratch space for `system`.
+    pub fn for_system(system: &dyn System) -> Scratch {
+        Scratch(vec![0.0; system.scratch_len()])
+    }
+}
+
+/// A model's equations of motion, one implementation per back end.
+pub trait System: Send + Sync {
+    /// Names, sizes and defaults.
+    fn info(&self) -> &ModelInfo;
+
+    /// Scratch length every evaluation needs.
+    fn scratch_len(&self) -> usize;
+
+    /// `[q̇, u̇, holding]` of `variant` at `x` into `out` (length
+    /// [`ModelInfo::rhs_len`]). Dependent speeds are replaced by their lock
+    /// values; held inputs in `x` are ignored.
+    fn rhs(&self, variant: usize, x: &[f64], scratch: &mut Scratch, out: &mut [f64]);
+
+    /// The right-hand side, reactions and outputs (length [`ModelInfo::full_len`]).
+    fn full(&self, variant: usize, x: &[f64], scratch: &mut Scratch, out: &mut [f64]);
+
+    /// Actuator velocities, lock values and actuator parameters at `x`
+    /// (length [`ModelInfo::aux_layout`]`.len`).
+    fn aux(&self, x: &[f64], scratch: &mut Scratch, out: &mut [f64]);
+
+    /// Which back end this is ("compiled" or "interpreted"), for reports.
+    fn backend(&self) -> &'static str;
+}
+
+/// Eigenvalues of a symmetric 3×3 matrix, ascending, by cyclic Jacobi
+/// rotations (accurate for repeated eigenvalues, unlike the trigonometric
+/// closed form). Both back ends call this one function for `principal(...)`,
+/// so they agree to the last bit.
+pub fn sym3_eigenvalues(mut a: [[f64; 3]; 3]) -> [f64; 3] {
+    for _sweep in 0..50 {
+        let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+        let diag = a[0][0] * a[0][0] + a[1][1] * a[1][1] + a[2][2] * a[2][2];
+        if off == 0.0 || off <= 1e-30 * diag {
+            break;
+        }
+        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+            if a[p][q] == 0.0 {
+                continue;
+            }
+            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+            let t = if theta == 0.0 { 1.0 } else { theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt()) };
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            let mut r = a;
+            for k in 0..3 {
+                r[k][p] = c * a[k][p] - s * a[k][q];
+                r[k][q] = s * a[k][p] + c * a[k][q];
+            }
+            let mut n = r;
+            for k in 0..3 {
+                n[p][k] = c * r[p][k] - s * r[q][k];
+                n[q][k] = s * r[p][k] + c * r[q][k];
+            }
+            a = n;
+        }
+    }
+    let mut e = [a[0][0], a[1][1], a[2][2]];
+    e.sort_by(f64::total_cmp);
+    e
+}
+
+/// The language's `sign`: -1, 0 or 1 (0 at 0, unlike `f64::signum`). Both
+/// back ends use it.
+pub fn sign(x: f64) -> f64 {
+    if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// `x^n` for `n ≥ 0` by repeated squaring, in a fixed order: both back ends
+/// call this one function so their results agree to the last bit (LLVM's
+/// `powi` lowering may differ between a constant and a variable exponent).
+pub fn powi(x: f64, n: i32) -> f64 {
+    let mut base = x;
+    let mut e = n.unsigned_abs();
+    let mut acc = 1.0;
+    while e > 0 {
+        if e & 1 == 1 {
+            acc *= base;
+        }
+        e >>= 1;
+        if e > 0 {
+            base *= base;
+        }
+    }
+    if n < 0 { 1.0 / acc } else { acc }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn powers() {
+        assert_eq!(powi(2.0, 10), 1024.0);
+        assert_eq!(powi(3.0, 0), 1.0);
+        assert_eq!(powi(2.0, -2), 0.25);
+    }
+
+    #[test]
+    fn eigenvalues() {
+        let e = sym3_eigenvalues([[2.0, 1.0, 0.0], [1.0, 2.0, 0.0], [0.0, 0.0, 5.0]]);
+        assert!((e[0] - 1.0).abs() < 1e-14 && (e[1] - 3.0).abs() < 1e-14 && (e[2] - 5.0).abs() < 1e-14);
+    }
+}
