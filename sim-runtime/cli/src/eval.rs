@@ -1,49 +1,62 @@
-//! `gsim eval`: one evaluation of the equations, printed as EVAL JSON.
+//! `gsim eval`: one evaluation of the equations, printed as EVAL JSON, by the
+//! interpreter (any model file) or the compiled code of a bundled model.
 
 use crate::Reported;
-use codegen::Interpreter;
+use gsim_system::{Scratch, System};
 use serde_json::{Map, Value, json};
 
 /// Runs `gsim eval`.
-pub(crate) fn run(file: &std::path::Path, state: Option<&std::path::Path>, variant: Option<&str>) -> Result<(), Reported> {
+pub(crate) fn run(
+    file: &std::path::Path,
+    state: Option<&std::path::Path>,
+    variant: Option<&str>,
+    compiled: bool,
+) -> Result<(), Reported> {
     let c = crate::compile(file)?;
     let model = &c.model;
-    let interp = Interpreter::new(model).map_err(|e| Reported(format!("error: {}: {e}", file.display())))?;
+    let interp;
+    let system: &dyn System = if compiled {
+        crate::bundled_system(file, &c)?
+    } else {
+        interp = codegen::Interpreter::new(model).map_err(|e| Reported(format!("error: {}: {e}", file.display())))?;
+        &interp
+    };
+    let info = system.info();
     let v = match variant {
         None => 0,
-        Some(name) => interp.variant_names.iter().position(|n| n == name).ok_or_else(|| {
-            let hint = model_dsl::diag::suggest(name, interp.variant_names.iter().map(String::as_str))
+        Some(name) => info.variant(name).ok_or_else(|| {
+            let names: Vec<&str> = info.variants.iter().map(|v| v.name.as_str()).collect();
+            let hint = model_dsl::diag::suggest(name, names.iter().copied())
                 .map_or(String::new(), |s| format!("; did you mean `{s}`?"));
-            Reported(format!("error: unknown variant `{name}` (the model has {}){hint}", interp.variant_names.join(", ")))
+            Reported(format!("error: unknown variant `{name}` (the model has {}){hint}", names.join(", ")))
         })?,
     };
-    let l = &interp.layout;
     let inputs = match state {
-        None => crate::state::initial(model, l),
-        Some(p) => crate::state::read(p, model, l)?,
+        None => crate::state::initial(info),
+        Some(p) => crate::state::read(p, model, info)?,
     };
     // A held input is an unknown of this variant.
-    for &h in &interp.held[v] {
-        let name = &l.inputs[h as usize].0;
+    for &l in &info.variants[v].locks {
+        let name = &info.inputs[info.locks[l].held_by];
         if inputs.given_inputs.iter().any(|g| g == name) {
             return Err(Reported(format!(
                 "error: `{name}` holds a lock in variant `{}`, so it is an unknown there; remove it from `inputs`",
-                interp.variant_names[v]
+                info.variants[v].name
             )));
         }
     }
-    let mut scratch = Vec::new();
-    let mut out = vec![0.0; interp.full_len(v)];
-    interp.eval_full(v, &inputs.x, &mut scratch, &mut out);
-    let json = to_json(&interp, v, &out)?;
+    let mut out = vec![0.0; info.full_len(v)];
+    system.full(v, &inputs.x, &mut Scratch::for_system(system), &mut out);
+    let json = to_json(info, v, &out)?;
     println!("{}", serde_json::to_string_pretty(&json).expect("JSON values serialize"));
     Ok(())
 }
 
-/// EVAL JSON from the full tape's outputs `[q̇, u̇, holding, reactions, outputs]`.
-fn to_json(interp: &Interpreter, v: usize, out: &[f64]) -> Result<Value, Reported> {
-    let l = &interp.layout;
-    let (nq, nu, nh, nr) = (l.coordinates.len(), l.speeds.len(), interp.held[v].len(), l.reactions.len());
+/// EVAL JSON from a full evaluation `[q̇, u̇, holding, reactions, outputs]`.
+fn to_json(info: &gsim_system::ModelInfo, v: usize, out: &[f64]) -> Result<Value, Reported> {
+    let (nq, nu) = (info.coordinates.len(), info.speeds.len());
+    let held: Vec<&str> = info.variants[v].locks.iter().map(|&l| info.inputs[info.locks[l].held_by].as_str()).collect();
+    let (nh, nr) = (held.len(), info.reactions.len());
     let mut bad: Vec<String> = Vec::new();
     let mut section = |names: &mut dyn Iterator<Item = &str>, values: &[f64]| -> Map<String, Value> {
         let mut m = Map::new();
@@ -55,19 +68,19 @@ fn to_json(interp: &Interpreter, v: usize, out: &[f64]) -> Result<Value, Reporte
         }
         m
     };
-    let udot = section(&mut l.speeds.iter().map(String::as_str), &out[nq..nq + nu]);
-    let qdot = section(&mut l.coordinates.iter().map(String::as_str), &out[..nq]);
-    let holding = section(&mut interp.held[v].iter().map(|&h| l.inputs[h as usize].0.as_str()), &out[nq + nu..nq + nu + nh]);
-    let outputs = section(&mut l.outputs.iter().map(String::as_str), &out[nq + nu + nh + nr..]);
+    let udot = section(&mut info.speeds.iter().map(String::as_str), &out[nq..nq + nu]);
+    let qdot = section(&mut info.coordinates.iter().map(String::as_str), &out[..nq]);
+    let holding = section(&mut held.iter().copied(), &out[nq + nu..nq + nu + nh]);
+    let outputs = section(&mut info.outputs.iter().map(String::as_str), &out[nq + nu + nh + nr..]);
     if !bad.is_empty() {
         return Err(Reported(format!(
             "error: the equations of variant `{}` are singular or undefined at this state: {} not finite (is the mass matrix singular, or an output out of its domain?)",
-            interp.variant_names[v],
+            info.variants[v].name,
             bad.join(", ")
         )));
     }
     Ok(json!({
-        "variant": interp.variant_names[v],
+        "variant": info.variants[v].name,
         "udot": udot,
         "qdot": qdot,
         "holding": holding,

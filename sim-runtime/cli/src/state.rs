@@ -9,7 +9,7 @@
 //! are SI and radians.
 
 use crate::Reported;
-use codegen::Layout;
+use gsim_system::ModelInfo;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 
@@ -34,28 +34,28 @@ pub(crate) struct Inputs {
 
 /// The model's initial values: coordinates and speeds as declared, default
 /// constants and inputs, t = 0.
-pub(crate) fn initial(model: &model_dsl::Model, layout: &Layout) -> Inputs {
+pub(crate) fn initial(info: &ModelInfo) -> Inputs {
     let mut x = vec![0.0];
-    x.extend(model.coordinates.iter().map(|c| c.initial));
-    x.extend(layout.speed_index.iter().map(|&i| model.speeds[i as usize].initial));
-    x.extend(layout.constants.iter().map(|(_, v)| *v));
-    x.extend(layout.inputs.iter().map(|(_, v)| *v));
+    x.extend(&info.initial_q);
+    x.extend(&info.initial_u);
+    x.extend(&info.constant_defaults);
+    x.extend(&info.input_defaults);
     Inputs { x, given_inputs: Vec::new() }
 }
 
 /// Reads a STATE JSON file against a model.
-pub(crate) fn read(path: &std::path::Path, model: &model_dsl::Model, layout: &Layout) -> Result<Inputs, Reported> {
+pub(crate) fn read(path: &std::path::Path, model: &model_dsl::Model, info: &ModelInfo) -> Result<Inputs, Reported> {
     let where_ = path.display();
     let text = std::fs::read_to_string(path).map_err(|e| Reported(format!("error: cannot read {where_}: {e}")))?;
     let s: StateFile =
         serde_json::from_str(&text).map_err(|e| Reported(format!("error: {where_}: not a STATE JSON file: {e}")))?;
-    let mut x = initial(model, layout).x;
-    let nq = layout.coordinates.len();
-    let nu = layout.speeds.len();
-    let nc = layout.constants.len();
+    let mut x = initial(info).x;
+    let nq = info.coordinates.len();
+    let nu = info.speeds.len();
+    let nc = info.constants.len();
     x[0] = s.t;
     let mut errors = Vec::new();
-    fill(&s.q, &layout.coordinates, &mut x[1..1 + nq], "coordinate", true, &mut errors);
+    fill(&s.q, &info.coordinates, &mut x[1..1 + nq], "coordinate", true, &mut errors);
     // Auxiliary speeds are zero by definition; accept them only as zero.
     let mut u = s.u.clone();
     for sp in model.speeds.iter().filter(|sp| sp.auxiliary) {
@@ -65,15 +65,13 @@ pub(crate) fn read(path: &std::path::Path, model: &model_dsl::Model, layout: &La
             }
         }
     }
-    fill(&u, &layout.speeds, &mut x[1 + nq..1 + nq + nu], "speed", true, &mut errors);
-    let cnames: Vec<String> = layout.constants.iter().map(|(n, _)| n.clone()).collect();
-    fill(&s.constants, &cnames, &mut x[1 + nq + nu..1 + nq + nu + nc], "constant", false, &mut errors);
-    let inames: Vec<String> = layout.inputs.iter().map(|(n, _)| n.clone()).collect();
+    fill(&u, &info.speeds, &mut x[1 + nq..1 + nq + nu], "speed", true, &mut errors);
+    fill(&s.constants, &info.constants, &mut x[1 + nq + nu..1 + nq + nu + nc], "constant", false, &mut errors);
     // Inputs not given are 0, not the model's default (CONTRACT.md).
     for v in &mut x[1 + nq + nu + nc..] {
         *v = 0.0;
     }
-    fill(&s.inputs, &inames, &mut x[1 + nq + nu + nc..], "input", false, &mut errors);
+    fill(&s.inputs, &info.inputs, &mut x[1 + nq + nu + nc..], "input", false, &mut errors);
     if !errors.is_empty() {
         let msg: String = errors.iter().map(|e| format!("error: {where_}: {e}\n")).collect();
         return Err(Reported(msg));
