@@ -1,0 +1,1158 @@
+//! A bit-for-bit reproduction of the Kutta–Merson integrator `KUTTA` that
+//! Autolev wrote into its generated Fortran programs, the scheme the thesis
+//! used for all its golf-swing simulations (listed in its Appendix E).
+//!
+//! Reproducing the thesis's results requires the same step sequence, not
+//! just "a Merson method": the step size is persistent across calls, the
+//! error test is per component with a quirky weighting, steps are halved
+//! and doubled (never otherwise changed), and the derivative at a step start
+//! is by default reused from the last stage of the previous step. All of
+//! this, including the original's quirks, is kept and documented on
+//! [`KuttaMerson`]. The type also implements [`Integrator`] so that the
+//! common event driver can run it, with a cubic Hermite dense output.
+
+use super::events::Observer;
+use super::hermite::hermite;
+use super::integrator::Integrator;
+use super::system::{IntegrationError, OdeSystem, Stats, check_dims, check_state, eval_rhs};
+
+/// The `COM` argument of KUTTA for an integration call.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KuttaMode {
+    /// `COM = 1`: "no recalculation at boundaries". The derivative at the
+    /// start of a step is taken from the last stage evaluation of the
+    /// previous step, `F0 = F1 = f(t, Y1)`, where `Y1` is the 4th-stage
+    /// (third-order) solution rather than the accepted `Y2`. Only the first
+    /// step of each call evaluates `f` at the accepted state. This is what
+    /// Autolev's main program uses.
+    ReuseBoundaryDerivative,
+    /// `COM = 2`: the derivative at the start of every step attempt is
+    /// recomputed at the accepted state (one more evaluation per attempt).
+    RecomputeEachStep,
+}
+
+/// The Autolev `KUTTA` subroutine (Kutta–Merson, 5 stages, order 4).
+///
+/// # Method
+///
+/// One step of size `H` from `(T, Y)` with `TT = T + H` (all quantities as
+/// in the Fortran, `F0 = f(T, Y)` or reused, see [`KuttaMode`]):
+///
+/// ```text
+/// Y1 = Y + H/3 · F0                    F1 = f(TT − 2H/3, Y1)
+/// Y1 = Y + H/6 · (F0 + F1)             F1 = f(TT − 2H/3, Y1)
+/// Y1 = Y + H/8 · (F0 + 3 F1)           F2 = f(TT − H/2, Y1)
+/// Y1 = Y + H/2 · (F0 − 3 F1 + 4 F2)    F1 = f(TT, Y1)
+/// Y2 = Y + H/6 · (F0 + 4 F2 + F1)
+/// ```
+///
+/// `Y1` (the 4th-stage value, third order in general) and `Y2` (the
+/// 5th-stage value, fourth order) are compared per component (for a linear
+/// problem `y' = λy`, `Y1 = Σ_{k≤4} z^k/k!` and `Y2 = Y1 + z⁵/144` with
+/// `z = λH`, so `0.2 |Y1 − Y2| = |z|⁵/720` is exactly the leading local
+/// error of `Y2`): with `ERROR = 0.2 |Y1_i − Y2_i|` and
+/// `TEST = RELERR |Y1_i|`, the step fails as soon as one component has
+/// `ERROR >= TEST` *and* `ERROR >= ABSERR`. The accepted solution is `Y2`.
+///
+/// # Step-size logic (exactly the original's)
+///
+/// * `HC` (the current step) and `NUMCUTS` (starting at 20) are `SAVE`d
+///   variables: they persist across calls — and across restarts of
+///   [`Integrator::start`] — until [`KuttaMerson::reset`]. `HC = 0`
+///   initially, so the first call starts with `HC = INTEGSTP`.
+/// * On failure the step is halved (`HC = H/2`, `NUMCUTS −= 1`) and retried
+///   from the same state; when `NUMCUTS` becomes negative the call fails
+///   with [`IntegrationError::TooManyHalvings`]: the 21st net halving
+///   (halvings minus doublings, counted over the *lifetime* of the
+///   integrator, not per call) is fatal.
+/// * After an accepted step the step is doubled (`NUMCUTS += 1`) when every
+///   component had `64·ERROR <= TEST` or `64·ERROR <= ABSERR`, provided
+///   `|2H| <= |INTEGSTP|` and `|TT + 2H| <= |TFINAL|` (a comparison of
+///   absolute times, as in the original).
+/// * Each call advances exactly one print interval `INTEGSTP`
+///   (`TFINAL = T + INTEGSTP`). When the next step would end within
+///   `0.1 H` of `TFINAL` (or past it), it is stretched or shortened to end on
+///   `TFINAL`; that adjusted `H` is not stored in `HC`.
+/// * Round-off check: if `TT + H == TT` the call fails with
+///   [`IntegrationError::StepSizeUnderflow`].
+/// * At the end of a successful call, `f(TFINAL, Y)` is evaluated once more
+///   (Autolev's `CALL EQNS(TFINAL, Y, F0, 2)`); on the failure exits
+///   `f(T, Y)` is evaluated (`CALL EQNS(T, Y, F0, 0)`). These calls are kept
+///   so that the sequence of right-hand-side calls is the original's.
+///
+/// The right-hand-side arguments (times `TT − 2.0·H3`, `TT − H2`, `TT`, stage
+/// states) are computed with the same floating-point operations in the same
+/// order as the Fortran, so [`KuttaMerson::advance`] reproduces the step
+/// sequence bit for bit (given an IEEE double-precision Fortran build without
+/// fused multiply–add contraction).
+///
+/// # Use through [`Integrator`] / [`crate::integrate::solve`]
+///
+/// Each [`Integrator::step`] returns after one accepted internal step, and a
+/// new KUTTA call (print interval) starts automatically when the previous
+/// one has finished. Differences from calling [`KuttaMerson::advance`]
+/// repeatedly, all confined to the call structure:
+///
+/// * the print intervals start at `t0` (and, after an event restart, at the
+///   event time) and have length `|INTEGSTP|` in the direction of `t_end`;
+/// * the last interval ends exactly on `t_end`: when at most
+///   `|INTEGSTP|·(1 + 1e-10)` remains, the call's `TFINAL` is `t_end`;
+/// * at the start of each call, if `|HC| >= |interval|·(1 − 1e-10)` the
+///   first step is exactly the interval (for full intervals with
+///   `HC = INTEGSTP` this is the original's behaviour; it only differs when
+///   `HC` exceeds a shortened last interval, where the original would step
+///   past `TFINAL`).
+///
+/// [`Integrator::start`] abandons any unfinished call; the next step
+/// starts a new call at the restart state, which re-evaluates `F0` there
+/// (the original's `ENTRY` logic), so an FSAL-like stale derivative is never
+/// used across a restart. `HC` and `NUMCUTS` are kept (see above).
+///
+/// # Dense output
+///
+/// Cubic Hermite interpolation on each accepted step between `(T, Y, F0)`
+/// and `(TT, Y2, F1)`, where `F0` is the start derivative the step actually
+/// used and `F1 = f(TT, Y1)` is its last stage. With
+/// [`KuttaMode::ReuseBoundaryDerivative`] the next step's `F0` is this same
+/// `F1`, so the interpolant is C¹ across steps and costs no evaluations;
+/// because `F1` is evaluated at `Y1` rather than `Y2` the end slope differs
+/// from `f(TT, Y2)` by `O(L·|Y1 − Y2|)`, i.e. within the error tolerance.
+/// The interpolant matches `Y` and `Y2` exactly at the step ends.
+///
+/// Non-finite derivatives are not tolerated (the original has no such
+/// check; a NaN would pass its error test): any non-finite right-hand side
+/// value is returned as [`IntegrationError::NonFinite`] at once.
+#[derive(Debug, Clone)]
+pub struct KuttaMerson {
+    n: usize,
+    integstp: f64,
+    abserr: f64,
+    relerr: f64,
+    mode: KuttaMode,
+    max_steps: usize,
+    // SAVEd variables of the Fortran.
+    hc: f64,
+    numcuts: i32,
+    // State of the current call.
+    tt: f64,
+    h: f64,
+    tfinal: f64,
+    entry: bool,
+    in_call: bool,
+    attempts: usize,
+    // Integrator-level state.
+    t: f64,
+    t_end: f64,
+    y: Vec<f64>,
+    // Dense output of the last accepted step.
+    dense_t0: f64,
+    y_prev: Vec<f64>,
+    f_prev: Vec<f64>,
+    f_end: Vec<f64>,
+    // Workspace (the Fortran's F0, F1, F2, Y1, Y2).
+    f0: Vec<f64>,
+    f1: Vec<f64>,
+    f2: Vec<f64>,
+    y1: Vec<f64>,
+    y2: Vec<f64>,
+    stats: Stats,
+}
+
+/// Slack for deciding that the remaining time is one (last) print interval.
+const LAST_INTERVAL_SLACK: f64 = 1e-10;
+
+impl KuttaMerson {
+    /// Creates the integrator for `n` states with print interval (maximum
+    /// step) `integstp` and the absolute/relative error bounds `abserr`,
+    /// `relerr` of the original. Mode [`KuttaMode::ReuseBoundaryDerivative`]
+    /// (`COM = 1`), `HC = 0`, `NUMCUTS = 20`, at most 1 000 000 step attempts
+    /// per call (or per [`Integrator::start`]).
+    pub fn new(n: usize, integstp: f64, abserr: f64, relerr: f64) -> Self {
+        let v = || vec![0.0; n];
+        Self {
+            n,
+            integstp,
+            abserr,
+            relerr,
+            mode: KuttaMode::ReuseBoundaryDerivative,
+            max_steps: 1_000_000,
+            hc: 0.0,
+            numcuts: 20,
+            tt: 0.0,
+            h: 0.0,
+            tfinal: 0.0,
+            entry: true,
+            in_call: false,
+            attempts: 0,
+            t: 0.0,
+            t_end: 0.0,
+            y: v(),
+            dense_t0: 0.0,
+            y_prev: v(),
+            f_prev: v(),
+            f_end: v(),
+            f0: v(),
+            f1: v(),
+            f2: v(),
+            y1: v(),
+            y2: v(),
+            stats: Stats::default(),
+        }
+    }
+
+    /// Sets the `COM` mode used by integration calls.
+    pub fn with_mode(mut self, mode: KuttaMode) -> Self {
+        self.mode = mode;
+        self
+    }
+
+    /// Sets the maximum number of step attempts per call / per start.
+    pub fn with_max_steps(mut self, max_steps: usize) -> Self {
+        self.max_steps = max_steps;
+        self
+    }
+
+    /// The `COM` mode.
+    pub fn mode(&self) -> KuttaMode {
+        self.mode
+    }
+
+    /// The print interval `INTEGSTP`.
+    pub fn integstp(&self) -> f64 {
+        self.integstp
+    }
+
+    /// Changes the print interval `INTEGSTP` (like passing another value to
+    /// the next KUTTA call; `HC` is not changed).
+    pub fn set_integstp(&mut self, integstp: f64) {
+        self.integstp = integstp;
+    }
+
+    /// The error bounds `(ABSERR, RELERR)`.
+    pub fn tolerances(&self) -> (f64, f64) {
+        (self.abserr, self.relerr)
+    }
+
+    /// The persistent step size `HC`.
+    pub fn hc(&self) -> f64 {
+        self.hc
+    }
+
+    /// The persistent halving budget `NUMCUTS`.
+    pub fn numcuts(&self) -> i32 {
+        self.numcuts
+    }
+
+    /// Restores the program-start values `HC = 0`, `NUMCUTS = 20` (the
+    /// Fortran `DATA` statement) and abandons any unfinished call.
+    pub fn reset(&mut self) {
+        self.hc = 0.0;
+        self.numcuts = 20;
+        self.in_call = false;
+    }
+
+    /// The `NUMY = 0` call of KUTTA: sets `HC = INTEGSTP` (`NUMCUTS` is not
+    /// touched, as in the original).
+    pub fn reset_step(&mut self) {
+        self.hc = self.integstp;
+    }
+
+    /// Resets the statistics counters.
+    pub fn reset_stats(&mut self) {
+        self.stats = Stats::default();
+    }
+
+    /// The `COM = 0` call of KUTTA: evaluates `f(t, y)` once (Autolev's
+    /// initialisation call, `CALL EQNS(T, Y, F0, 1)`). It has no effect on
+    /// the integration, since every integration call re-evaluates the
+    /// derivative at its start; it exists to reproduce the original's
+    /// sequence of right-hand-side calls.
+    pub fn initialize<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        t: f64,
+        y: &[f64],
+    ) -> Result<(), IntegrationError> {
+        check_dims(self.n, sys, y)?;
+        eval_rhs(sys, t, y, &mut self.f0, &mut self.stats)
+    }
+
+    /// One integration call of KUTTA (`COM = 1` or `2` per [`KuttaMode`]):
+    /// advances `(t, y)` by exactly one print interval `INTEGSTP`, with the
+    /// persistent `HC`/`NUMCUTS` logic. On success `t` is `T + INTEGSTP`.
+    ///
+    /// On failure `t` and `y` are left as the original leaves `T` and `Y`:
+    /// for [`IntegrationError::StepSizeUnderflow`] `t` is the end time of
+    /// the step that could not be taken (`T = TT`), for
+    /// [`IntegrationError::TooManyHalvings`] the time of `y`; for the other
+    /// errors (not present in the original) the time of `y`, the last
+    /// accepted state.
+    pub fn advance<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        t: &mut f64,
+        y: &mut [f64],
+    ) -> Result<(), IntegrationError> {
+        check_dims(self.n, sys, y)?;
+        if !t.is_finite() {
+            return Err(IntegrationError::InvalidArgument("t must be finite"));
+        }
+        check_state(*t, y)?;
+        self.attempts = 0;
+        self.begin_call(*t, self.integstp, None)?;
+        *t = self.tfinal;
+        loop {
+            match self.kutta_step(sys, y) {
+                Ok(true) => return Ok(()),
+                Ok(false) => {}
+                Err(e) => {
+                    *t = match e {
+                        IntegrationError::StepSizeUnderflow { t, .. }
+                        | IntegrationError::TooManyHalvings { t, .. } => t,
+                        _ => self.t,
+                    };
+                    return Err(e);
+                }
+            }
+        }
+    }
+
+    /// The Autolev main-program loop: the `COM = 0` initialisation call,
+    /// then KUTTA calls of one print interval each until
+    /// `t + 0.01·INTEGSTP >= t_final` (for forward integration; mirrored for
+    /// backward), exactly as Autolev's generated program decides to stop. The
+    /// observer sees the initial state and the state after every call (the
+    /// print points). The final `t` may therefore differ from `t_final` when
+    /// `t_final − t0` is not a multiple of `INTEGSTP`.
+    pub fn integrate_to<S, O>(
+        &mut self,
+        sys: &mut S,
+        t: &mut f64,
+        y: &mut [f64],
+        t_final: f64,
+        observer: &mut O,
+    ) -> Result<(), IntegrationError>
+    where
+        S: OdeSystem + ?Sized,
+        O: Observer + ?Sized,
+    {
+        if !t_final.is_finite() || !t.is_finite() {
+            return Err(IntegrationError::InvalidArgument("times must be finite"));
+        }
+        let forward = t_final >= *t;
+        if self.integstp == 0.0
+            || !self.integstp.is_finite()
+            || (forward && self.integstp < 0.0 && t_final != *t)
+            || (!forward && self.integstp > 0.0)
+        {
+            return Err(IntegrationError::InvalidArgument(
+                "INTEGSTP must be non-zero and point from t towards t_final",
+            ));
+        }
+        self.initialize(sys, *t, y)?;
+        loop {
+            observer.on_step(*t, y);
+            let done = if forward {
+                *t + 0.01 * self.integstp >= t_final
+            } else {
+                *t + 0.01 * self.integstp <= t_final
+            };
+            if done {
+                return Ok(());
+            }
+            self.advance(sys, t, y)?;
+        }
+    }
+
+    /// Starts a KUTTA call at `t`: the entry code of the subroutine.
+    /// `tfinal_override` is used by the [`Integrator`] driver only.
+    fn begin_call(
+        &mut self,
+        t: f64,
+        integstp: f64,
+        tfinal_override: Option<f64>,
+    ) -> Result<(), IntegrationError> {
+        if integstp == 0.0 || !integstp.is_finite() {
+            // IF(INTEGSTP .EQ. 0) RETURN 1
+            return Err(IntegrationError::InvalidArgument(
+                "INTEGSTP must be non-zero and finite",
+            ));
+        }
+        if self.hc * integstp < 0.0 {
+            self.hc = -self.hc;
+        }
+        if self.hc == 0.0 {
+            self.hc = integstp;
+        }
+        self.h = self.hc;
+        self.tt = t + self.h;
+        self.tfinal = t + integstp;
+        self.entry = true;
+        if let Some(tf) = tfinal_override {
+            self.tfinal = tf;
+            let interval = tf - t;
+            if self.hc.abs() >= interval.abs() * (1.0 - LAST_INTERVAL_SLACK) {
+                self.h = interval;
+                self.tt = tf;
+            }
+        }
+        self.t = t;
+        self.in_call = true;
+        Ok(())
+    }
+
+    /// Runs the body of KUTTA from label 100 until one step is accepted
+    /// (with the post-acceptance logic) or the call fails. Returns whether
+    /// the call has finished (`TT == TFINAL`).
+    fn kutta_step<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        y: &mut [f64],
+    ) -> Result<bool, IntegrationError> {
+        let r = self.kutta_step_inner(sys, y);
+        if r.is_err() {
+            self.in_call = false;
+        }
+        r
+    }
+
+    fn kutta_step_inner<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        y: &mut [f64],
+    ) -> Result<bool, IntegrationError> {
+        let n = self.n;
+        loop {
+            // 100: round-off check.
+            if self.tt + self.h == self.tt {
+                let t = self.tt;
+                // CALL EQNS(T, Y, F0, 0); its outcome does not change the error.
+                let _ = eval_rhs(sys, t, y, &mut self.f0, &mut self.stats);
+                return Err(IntegrationError::StepSizeUnderflow { t, h: self.h });
+            }
+            if self.attempts >= self.max_steps {
+                return Err(IntegrationError::TooManySteps {
+                    t: self.t,
+                    max_steps: self.max_steps,
+                });
+            }
+            self.attempts += 1;
+            let h = self.h;
+            let tt = self.tt;
+            let h2 = h * 0.5;
+            let h3 = h / 3.0;
+            let h6 = h / 6.0;
+            let h8 = h * 0.125;
+            if self.mode == KuttaMode::RecomputeEachStep || self.entry {
+                eval_rhs(sys, tt - h, y, &mut self.f0, &mut self.stats)?;
+            }
+            self.entry = false;
+            let (f0, f1, f2, y1, y2) = (
+                &mut self.f0,
+                &mut self.f1,
+                &mut self.f2,
+                &mut self.y1,
+                &mut self.y2,
+            );
+            for i in 0..n {
+                y1[i] = y[i] + h3 * f0[i];
+            }
+            eval_rhs(sys, tt - 2.0 * h3, y1, f1, &mut self.stats)?;
+            for i in 0..n {
+                y1[i] = y[i] + h6 * (f0[i] + f1[i]);
+            }
+            eval_rhs(sys, tt - 2.0 * h3, y1, f1, &mut self.stats)?;
+            for i in 0..n {
+                y1[i] = y[i] + h8 * (f0[i] + 3.0 * f1[i]);
+            }
+            eval_rhs(sys, tt - h2, y1, f2, &mut self.stats)?;
+            for i in 0..n {
+                y1[i] = y[i] + h2 * (f0[i] - 3.0 * f1[i] + 4.0 * f2[i]);
+            }
+            eval_rhs(sys, tt, y1, f1, &mut self.stats)?;
+            for i in 0..n {
+                y2[i] = y[i] + h6 * (f0[i] + 4.0 * f2[i] + f1[i]);
+            }
+
+            let mut stepdbl = true;
+            let mut failed = false;
+            for i in 0..n {
+                let error = (y1[i] - y2[i]).abs() * 0.2;
+                let test = y1[i].abs() * self.relerr;
+                if error >= test && error >= self.abserr {
+                    failed = true;
+                    break;
+                }
+                if stepdbl && 64.0 * error > test && 64.0 * error > self.abserr {
+                    stepdbl = false;
+                }
+            }
+            if failed {
+                self.hc = h2;
+                self.h = self.hc;
+                self.tt -= h2;
+                self.numcuts -= 1;
+                self.stats.rejected += 1;
+                if self.numcuts >= 0 {
+                    continue;
+                }
+                let t = self.tt - self.h;
+                let _ = eval_rhs(sys, t, y, &mut self.f0, &mut self.stats);
+                return Err(IntegrationError::TooManyHalvings { t, h: self.h });
+            }
+
+            // Accepted: record the dense-output data, then Y = Y2.
+            check_state(tt, &self.y2)?;
+            self.y_prev.copy_from_slice(y);
+            self.f_prev.copy_from_slice(&self.f0);
+            self.f_end.copy_from_slice(&self.f1);
+            self.dense_t0 = self.t;
+            y.copy_from_slice(&self.y2);
+            self.t = tt;
+            self.stats.steps += 1;
+
+            if stepdbl
+                && (h + h).abs() <= self.integstp.abs()
+                && (tt + h + h).abs() <= self.tfinal.abs()
+            {
+                self.hc = h + h;
+                self.h = self.hc;
+                self.numcuts += 1;
+            }
+            if tt == self.tfinal {
+                // CALL EQNS(TFINAL, Y, F0, 2)
+                eval_rhs(sys, self.tfinal, y, &mut self.f0, &mut self.stats)?;
+                self.in_call = false;
+                return Ok(true);
+            }
+            self.tt = tt + self.h;
+            if (self.h > 0.0 && self.tt > self.tfinal - 0.1 * self.h)
+                || (self.h < 0.0 && self.tt < self.tfinal - 0.1 * self.h)
+            {
+                self.h = self.tfinal - (self.tt - self.h);
+                self.tt = self.tfinal;
+            }
+            if self.mode == KuttaMode::ReuseBoundaryDerivative {
+                self.f0.copy_from_slice(&self.f1);
+            }
+            return Ok(false);
+        }
+    }
+}
+
+impl Integrator for KuttaMerson {
+    fn dim(&self) -> usize {
+        self.n
+    }
+
+    fn start<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        t0: f64,
+        y0: &[f64],
+        t_end: f64,
+    ) -> Result<(), IntegrationError> {
+        check_dims(self.n, sys, y0)?;
+        if !t0.is_finite() || !t_end.is_finite() {
+            return Err(IntegrationError::InvalidArgument(
+                "t0 and t_end must be finite",
+            ));
+        }
+        if self.integstp == 0.0 || !self.integstp.is_finite() {
+            return Err(IntegrationError::InvalidArgument(
+                "INTEGSTP must be non-zero and finite",
+            ));
+        }
+        check_state(t0, y0)?;
+        self.y.copy_from_slice(y0);
+        self.y_prev.copy_from_slice(y0);
+        self.f_prev.fill(0.0);
+        self.f_end.fill(0.0);
+        self.t = t0;
+        self.dense_t0 = t0;
+        self.t_end = t_end;
+        self.in_call = false;
+        self.attempts = 0;
+        Ok(())
+    }
+
+    fn step<S: OdeSystem + ?Sized>(&mut self, sys: &mut S) -> Result<(), IntegrationError> {
+        if self.t == self.t_end {
+            return Ok(());
+        }
+        if !self.in_call {
+            let remaining = self.t_end - self.t;
+            let interval = self.integstp.abs().copysign(remaining);
+            let tf = if remaining.abs() <= self.integstp.abs() * (1.0 + LAST_INTERVAL_SLACK) {
+                self.t_end
+            } else {
+                self.t + interval
+            };
+            self.begin_call(self.t, interval, Some(tf))?;
+        }
+        let mut y = std::mem::take(&mut self.y);
+        let r = self.kutta_step(sys, &mut y);
+        self.y = y;
+        r.map(|_| ())
+    }
+
+    fn t(&self) -> f64 {
+        self.t
+    }
+
+    fn y(&self) -> &[f64] {
+        &self.y
+    }
+
+    fn t_prev(&self) -> f64 {
+        self.dense_t0
+    }
+
+    fn t_end(&self) -> f64 {
+        self.t_end
+    }
+
+    fn dense_output(&self, t: f64, out: &mut [f64]) {
+        let h = self.t - self.dense_t0;
+        hermite(
+            self.dense_t0,
+            h,
+            &self.y_prev,
+            &self.f_prev,
+            &self.y,
+            &self.f_end,
+            t,
+            out,
+        );
+    }
+
+    fn stats(&self) -> Stats {
+        self.stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrate::events::{NoObserver, StopReason};
+    use crate::integrate::system::RhsError;
+    use crate::integrate::test_problems::*;
+
+    /// Records every right-hand-side call (time and state, bitwise).
+    struct Recorder<S> {
+        inner: S,
+        calls: Vec<(f64, Vec<f64>)>,
+    }
+    impl<S: OdeSystem> OdeSystem for Recorder<S> {
+        fn dim(&self) -> usize {
+            self.inner.dim()
+        }
+        fn rhs(&mut self, t: f64, y: &[f64], d: &mut [f64]) -> Result<(), RhsError> {
+            self.calls.push((t, y.to_vec()));
+            self.inner.rhs(t, y, d)
+        }
+    }
+
+    /// A literal, goto-structured transcription of the Fortran subroutine,
+    /// as the reference for the bit-for-bit tests.
+    struct RefKutta {
+        hc: f64,
+        numcuts: i32,
+        f0: Vec<f64>,
+        f1: Vec<f64>,
+        f2: Vec<f64>,
+        y1: Vec<f64>,
+        y2: Vec<f64>,
+    }
+    impl RefKutta {
+        fn new(n: usize) -> Self {
+            Self {
+                hc: 0.0,
+                numcuts: 20,
+                f0: vec![0.0; n],
+                f1: vec![0.0; n],
+                f2: vec![0.0; n],
+                y1: vec![0.0; n],
+                y2: vec![0.0; n],
+            }
+        }
+        #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+        fn kutta(
+            &mut self,
+            eqns: &mut dyn FnMut(f64, &[f64], &mut [f64]),
+            numy: usize,
+            y: &mut [f64],
+            t: &mut f64,
+            integstp: f64,
+            abserr: f64,
+            relerr: f64,
+            com: i32,
+        ) -> bool {
+            let Self {
+                hc,
+                numcuts,
+                f0,
+                f1,
+                f2,
+                y1,
+                y2,
+            } = self;
+            if com == 0 {
+                eqns(*t, y, f0);
+                return true;
+            }
+            if numy == 0 {
+                *hc = integstp;
+                return true;
+            }
+            if integstp == 0.0 {
+                return false;
+            }
+            if *hc * integstp < 0.0 {
+                *hc = -*hc;
+            }
+            if *hc == 0.0 {
+                *hc = integstp;
+            }
+            let mut h = *hc;
+            let mut tt = *t + h;
+            let tfinal = *t + integstp;
+            *t = tfinal;
+            let mut entry = true;
+            'l100: loop {
+                if tt + h == tt {
+                    *t = tt;
+                    eqns(*t, y, f0);
+                    return false;
+                }
+                let h2 = h * 0.5;
+                let h3 = h / 3.0;
+                let h6 = h / 6.0;
+                let h8 = h * 0.125;
+                if com == 2 || entry {
+                    eqns(tt - h, y, f0);
+                }
+                entry = false;
+                for i in 0..numy {
+                    y1[i] = y[i] + h3 * f0[i];
+                }
+                eqns(tt - 2.0 * h3, y1, f1);
+                for i in 0..numy {
+                    y1[i] = y[i] + h6 * (f0[i] + f1[i]);
+                }
+                eqns(tt - 2.0 * h3, y1, f1);
+                for i in 0..numy {
+                    y1[i] = y[i] + h8 * (f0[i] + 3.0 * f1[i]);
+                }
+                eqns(tt - h2, y1, f2);
+                for i in 0..numy {
+                    y1[i] = y[i] + h2 * (f0[i] - 3.0 * f1[i] + 4.0 * f2[i]);
+                }
+                eqns(tt, y1, f1);
+                for i in 0..numy {
+                    y2[i] = y[i] + h6 * (f0[i] + 4.0 * f2[i] + f1[i]);
+                }
+                let mut stepdbl = true;
+                for i in 0..numy {
+                    let error = (y1[i] - y2[i]).abs() * 0.2;
+                    let test = y1[i].abs() * relerr;
+                    if error >= test && error >= abserr {
+                        *hc = h2;
+                        h = *hc;
+                        tt -= h2;
+                        *numcuts -= 1;
+                        if *numcuts >= 0 {
+                            continue 'l100;
+                        }
+                        *t = tt - h;
+                        eqns(*t, y, f0);
+                        return false;
+                    }
+                    if stepdbl && 64.0 * error > test && 64.0 * error > abserr {
+                        stepdbl = false;
+                    }
+                }
+                y[..numy].copy_from_slice(&y2[..numy]);
+                if stepdbl && (h + h).abs() <= integstp.abs() && (tt + h + h).abs() <= tfinal.abs()
+                {
+                    *hc = h + h;
+                    h = *hc;
+                    *numcuts += 1;
+                }
+                if tt == tfinal {
+                    eqns(tfinal, y, f0);
+                    return true;
+                }
+                tt += h;
+                if (h > 0.0 && tt > tfinal - 0.1 * h) || (h < 0.0 && tt < tfinal - 0.1 * h) {
+                    h = tfinal - (tt - h);
+                    tt = tfinal;
+                }
+                if com == 1 {
+                    f0.copy_from_slice(f1);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn first_step_matches_hand_computation() {
+        // y' = -y, y(0) = 1, INTEGSTP = 0.1. For y' = λy Merson's stages give
+        // Y1 = 1 + z + z²/2 + z³/6 + z⁴/24 and
+        // Y2 = Y1 + z⁵/144 (z = hλ), so ERROR = |z|⁵/720 = 1.389e-8 <
+        // TEST = 1e-6·|Y1|: accepted; 64·ERROR = 8.9e-7 < TEST, but 2H > INTEGSTP,
+        // so no doubling; TT = TFINAL: one step, call finished.
+        let mut sys = Recorder {
+            inner: Decay,
+            calls: vec![],
+        };
+        let mut km = KuttaMerson::new(1, 0.1, 1e-12, 1e-6);
+        let mut t = 0.0;
+        let mut y = [1.0];
+        km.advance(&mut sys, &mut t, &mut y).unwrap();
+        let z: f64 = -0.1;
+        let y2 = 1.0 + z + z * z / 2.0 + z.powi(3) / 6.0 + z.powi(4) / 24.0 + z.powi(5) / 144.0;
+        assert!((y[0] - y2).abs() < 2e-16, "{} vs {y2}", y[0]);
+        assert_eq!(t, 0.1);
+        // Bitwise: the stage arithmetic written out by hand.
+        let h: f64 = 0.1;
+        let (h2, h3, h6, h8) = (h * 0.5, h / 3.0, h / 6.0, h * 0.125);
+        let f0 = -1.0;
+        let y1a = 1.0 + h3 * f0;
+        let f1a = -y1a;
+        let y1b = 1.0 + h6 * (f0 + f1a);
+        let f1b = -y1b;
+        let y1c = 1.0 + h8 * (f0 + 3.0 * f1b);
+        let f2 = -y1c;
+        let y1d = 1.0 + h2 * (f0 - 3.0 * f1b + 4.0 * f2);
+        let f1d = -y1d;
+        let y2h = 1.0 + h6 * (f0 + 4.0 * f2 + f1d);
+        assert_eq!(y[0].to_bits(), y2h.to_bits());
+        // Call sequence: F0 at TT-H, stages at TT-2H3 (twice), TT-H2, TT, final at TFINAL.
+        let times: Vec<f64> = sys.calls.iter().map(|c| c.0).collect();
+        let tt = 0.1f64;
+        assert_eq!(
+            times,
+            vec![tt - h, tt - 2.0 * h3, tt - 2.0 * h3, tt - h2, tt, 0.1]
+        );
+        assert_eq!(sys.calls[3].1, vec![y1c]);
+        assert_eq!(km.hc(), 0.1);
+        assert_eq!(km.numcuts(), 20);
+        assert_eq!(km.stats().steps, 1);
+        assert_eq!(km.stats().rhs_evals, 6);
+    }
+
+    #[test]
+    fn halving_then_clamped_second_step() {
+        // RELERR = 1e-9: ERROR(0.1) = 1.39e-8 fails, ERROR(0.05) = 4.3e-10 passes,
+        // 64·ERROR > TEST: no doubling; the second step ends on TFINAL.
+        for (mode, evals) in [
+            (KuttaMode::ReuseBoundaryDerivative, 14),
+            (KuttaMode::RecomputeEachStep, 16),
+        ] {
+            let mut km = KuttaMerson::new(1, 0.1, 1e-15, 1e-9).with_mode(mode);
+            let mut t = 0.0;
+            let mut y = [1.0];
+            km.advance(&mut Decay, &mut t, &mut y).unwrap();
+            assert_eq!(t, 0.1);
+            assert_eq!(km.hc(), 0.05);
+            assert_eq!(km.numcuts(), 19);
+            let s = km.stats();
+            assert_eq!(
+                (s.steps, s.rejected, s.rhs_evals),
+                (2, 1, evals),
+                "{mode:?}"
+            );
+            assert!((y[0] - (-0.1f64).exp()).abs() < 1e-9);
+        }
+    }
+
+    fn compare_with_reference<S: OdeSystem + Clone>(
+        sys: S,
+        y0: &[f64],
+        integstp: f64,
+        abserr: f64,
+        relerr: f64,
+        mode: KuttaMode,
+        calls: usize,
+    ) {
+        let n = y0.len();
+        let com = match mode {
+            KuttaMode::ReuseBoundaryDerivative => 1,
+            KuttaMode::RecomputeEachStep => 2,
+        };
+        // Reference transcription.
+        let mut rsys = Recorder {
+            inner: sys.clone(),
+            calls: vec![],
+        };
+        let mut rk = RefKutta::new(n);
+        let mut ry = y0.to_vec();
+        let mut rt = 0.0;
+        let mut rpoints = vec![];
+        for _ in 0..calls {
+            let mut eq = |t: f64, y: &[f64], d: &mut [f64]| rsys.rhs(t, y, d).unwrap();
+            assert!(rk.kutta(&mut eq, n, &mut ry, &mut rt, integstp, abserr, relerr, com));
+            rpoints.push((rt, ry.clone()));
+        }
+        // advance().
+        let mut asys = Recorder {
+            inner: sys.clone(),
+            calls: vec![],
+        };
+        let mut km = KuttaMerson::new(n, integstp, abserr, relerr).with_mode(mode);
+        let mut ay = y0.to_vec();
+        let mut at = 0.0;
+        for (k, (pt, py)) in rpoints.iter().enumerate() {
+            km.advance(&mut asys, &mut at, &mut ay).unwrap();
+            assert_eq!(at.to_bits(), pt.to_bits(), "call {k}");
+            assert_eq!(&ay, py, "call {k}");
+        }
+        assert_eq!(km.hc().to_bits(), rk.hc.to_bits());
+        assert_eq!(km.numcuts(), rk.numcuts);
+        assert_eq!(asys.calls.len(), rsys.calls.len());
+        for (a, b) in asys.calls.iter().zip(&rsys.calls) {
+            assert_eq!(a.0.to_bits(), b.0.to_bits());
+            assert_eq!(a.1, b.1);
+        }
+        assert!(km.stats().rejected > 0, "test should exercise halvings");
+        // The Integrator path (binary-exact print grid): same calls and states.
+        let mut isys = Recorder {
+            inner: sys,
+            calls: vec![],
+        };
+        let mut km = KuttaMerson::new(n, integstp, abserr, relerr).with_mode(mode);
+        let mut iy = y0.to_vec();
+        let t_end = rpoints.last().unwrap().0;
+        let mut seen = vec![];
+        let mut obs = |t: f64, y: &[f64]| seen.push((t, y.to_vec()));
+        let r = km
+            .solve(&mut isys, 0.0, &mut iy, t_end, &mut [], &mut obs)
+            .unwrap();
+        assert_eq!(r, StopReason::Reached);
+        for (pt, py) in &rpoints {
+            let hit = seen
+                .iter()
+                .find(|(t, _)| t == pt)
+                .expect("print point visited");
+            assert_eq!(&hit.1, py);
+        }
+        assert_eq!(iy, rpoints.last().unwrap().1);
+        assert_eq!(isys.calls.len(), rsys.calls.len());
+        for (a, b) in isys.calls.iter().zip(&rsys.calls) {
+            assert_eq!(a.0.to_bits(), b.0.to_bits());
+            assert_eq!(a.1, b.1);
+        }
+    }
+
+    #[derive(Clone)]
+    struct Vdp(f64);
+    impl OdeSystem for Vdp {
+        fn dim(&self) -> usize {
+            2
+        }
+        fn rhs(&mut self, t: f64, y: &[f64], d: &mut [f64]) -> Result<(), RhsError> {
+            VanDerPol { mu: self.0 }.rhs(t, y, d)
+        }
+    }
+
+    #[test]
+    fn matches_literal_transcription_bit_for_bit() {
+        for mode in [
+            KuttaMode::ReuseBoundaryDerivative,
+            KuttaMode::RecomputeEachStep,
+        ] {
+            compare_with_reference(Vdp(8.0), &[2.0, 0.0], 0.125, 1e-8, 1e-7, mode, 160);
+            compare_with_reference(Vdp(1.0), &[0.5, 0.3], 0.5, 1e-10, 1e-10, mode, 30);
+        }
+    }
+
+    #[test]
+    fn deterministic_step_sequence() {
+        let run = || {
+            let mut km = KuttaMerson::new(2, 0.01, 1e-7, 1e-7);
+            let mut ts = vec![];
+            let mut obs = |t: f64, _: &[f64]| ts.push(t.to_bits());
+            let mut y = [2.0, 0.0];
+            km.solve(
+                &mut VanDerPol { mu: 10.0 },
+                0.0,
+                &mut y,
+                3.0,
+                &mut [],
+                &mut obs,
+            )
+            .unwrap();
+            (ts, y, km.stats(), km.hc(), km.numcuts())
+        };
+        assert_eq!(run(), run());
+    }
+
+    /// Fixed-step integration: huge ABSERR disables rejections, and the
+    /// doubling limit |2H| <= INTEGSTP pins H = INTEGSTP.
+    fn fixed(p: &Problem, mode: KuttaMode, nsteps: usize) -> f64 {
+        let h = p.t1 / nsteps as f64;
+        let mut km = KuttaMerson::new(p.y0.len(), h, 1e30, 0.0).with_mode(mode);
+        let mut sys = p.sys();
+        let mut t = 0.0;
+        let mut y = p.y0.clone();
+        for _ in 0..nsteps {
+            km.advance(&mut sys, &mut t, &mut y).unwrap();
+        }
+        assert_eq!(km.stats().steps as usize, nsteps);
+        assert!((t - p.t1).abs() < 1e-12);
+        max_err(&y, &p.exact(p.t1))
+    }
+
+    #[test]
+    fn observed_orders() {
+        // Merson's Y2 is fourth order (R(z) − e^z = −z⁵/720 on y' = λy). COM=1
+        // reuses f(Y1) with Y1 third order, which perturbs F0 by O(h⁴) and the
+        // step by O(h⁵): still order 4.
+        for p in problems() {
+            for (mode, expect) in [
+                (KuttaMode::RecomputeEachStep, 4.0),
+                (KuttaMode::ReuseBoundaryDerivative, 4.0),
+            ] {
+                let e1 = fixed(&p, mode, 16);
+                let e2 = fixed(&p, mode, 32);
+                let order = (e1 / e2).log2();
+                assert!(
+                    (order - expect).abs() < 0.3,
+                    "{} {mode:?}: order {order} ({e1:e} {e2:e})",
+                    p.name
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn adaptive_errors_decrease_with_tolerance() {
+        for p in problems() {
+            let mut prev = f64::INFINITY;
+            for tol in [1e-5, 1e-7, 1e-9, 1e-11] {
+                // INTEGSTP (the maximum step) large enough not to cap the step.
+                let mut km = KuttaMerson::new(p.y0.len(), 0.5, tol, tol);
+                let mut sys = p.sys();
+                let mut y = p.y0.clone();
+                km.solve(&mut sys, 0.0, &mut y, p.t1, &mut [], &mut NoObserver)
+                    .unwrap();
+                assert_eq!(km.t(), p.t1);
+                let e = max_err(&y, &p.exact(p.t1));
+                assert!(e < 1000.0 * tol, "{}: tol {tol}: {e}", p.name);
+                assert!(e < prev, "{}: tol {tol}: {e} prev {prev}", p.name);
+                prev = e;
+            }
+        }
+    }
+
+    #[test]
+    fn integrate_to_stops_like_autolev() {
+        let mut km = KuttaMerson::new(1, 0.1, 1e-10, 1e-10);
+        let mut t = 0.0;
+        let mut y = [1.0];
+        let mut prints = vec![];
+        let mut obs = |t: f64, _: &[f64]| prints.push(t);
+        km.integrate_to(&mut Decay, &mut t, &mut y, 1.0, &mut obs)
+            .unwrap();
+        assert_eq!(prints.len(), 11);
+        assert!((t - 1.0).abs() < 1e-12);
+        assert!((y[0] - (-t).exp()).abs() < 1e-9);
+        let mut t = 0.0;
+        let r = KuttaMerson::new(1, 0.1, 1e-10, 1e-10).integrate_to(
+            &mut Decay,
+            &mut t,
+            &mut [1.0],
+            -1.0,
+            &mut NoObserver,
+        );
+        assert!(matches!(r, Err(IntegrationError::InvalidArgument(_))));
+    }
+
+    #[test]
+    fn singularity_gives_an_error_not_a_hang() {
+        // y' = y², y(0) = 1 blows up at t = 1: the halving budget (NUMCUTS)
+        // runs out, or the round-off check fires.
+        let mut km = KuttaMerson::new(1, 0.1, 1e-8, 1e-8);
+        let mut y = [1.0];
+        let r = km.solve(&mut Riccati, 0.0, &mut y, 2.0, &mut [], &mut NoObserver);
+        match r {
+            Err(IntegrationError::TooManyHalvings { t, .. })
+            | Err(IntegrationError::StepSizeUnderflow { t, .. }) => {
+                assert!(t > 0.9 && t < 1.0, "t = {t}")
+            }
+            other => panic!("{other:?}"),
+        }
+        let mut km = KuttaMerson::new(1, 0.1, 1e-8, 1e-8);
+        let (mut t, mut y) = (0.0, [1.0]);
+        let mut res = Ok(());
+        for _ in 0..30 {
+            res = km.advance(&mut Riccati, &mut t, &mut y);
+            if res.is_err() {
+                break;
+            }
+        }
+        assert!(res.is_err());
+    }
+
+    #[test]
+    fn nan_derivative_is_reported() {
+        let mut km = KuttaMerson::new(3, 0.1, 1e-8, 1e-8);
+        let mut y = [1.0, 1.0, 1.0];
+        let r = km.solve(
+            &mut NanAfter { t_nan: 0.25 },
+            0.0,
+            &mut y,
+            1.0,
+            &mut [],
+            &mut NoObserver,
+        );
+        match r {
+            Err(IntegrationError::NonFinite {
+                index: 1,
+                quantity,
+                t,
+            }) => {
+                assert_eq!(quantity, crate::integrate::Quantity::Derivative);
+                assert!(t > 0.25);
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn zero_interval_is_an_error() {
+        let mut km = KuttaMerson::new(1, 0.0, 1e-8, 1e-8);
+        let mut t = 0.0;
+        let r = km.advance(&mut Decay, &mut t, &mut [1.0]);
+        assert!(matches!(r, Err(IntegrationError::InvalidArgument(_))));
+    }
+
+    #[test]
+    fn final_partial_interval_lands_on_t_end() {
+        let mut km = KuttaMerson::new(2, 0.1, 1e-9, 1e-9);
+        let mut y = [1.0, 0.0];
+        let mut last = 0.0;
+        let mut obs = |t: f64, _: &[f64]| {
+            assert!(t >= last);
+            last = t;
+        };
+        km.solve(&mut Oscillator, 0.0, &mut y, 1.234, &mut [], &mut obs)
+            .unwrap();
+        assert_eq!(km.t(), 1.234);
+        assert!((y[0] - 1.234f64.cos()).abs() < 1e-8);
+        // Backwards.
+        let mut y = [1.0, 0.0];
+        km.solve(
+            &mut Oscillator,
+            0.0,
+            &mut y,
+            -0.77,
+            &mut [],
+            &mut NoObserver,
+        )
+        .unwrap();
+        assert_eq!(km.t(), -0.77);
+        assert!((y[1] - 0.77f64.sin()).abs() < 1e-8);
+    }
+}

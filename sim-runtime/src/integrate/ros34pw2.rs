@@ -1,0 +1,1208 @@
+//! The Rosenbrock-W method ROS34PW2 of Rang & Angermann (2005): a linearly
+//! implicit, L-stable, four-stage method of order 3 with an embedded
+//! order-2 solution, for stiff problems.
+//!
+//! The golfer–club equations are stiff because of the shaft dampers
+//! (eigenvalues near −1e5 1/s): an explicit method's step is then limited by
+//! stability to ~1e-5 s even when the solution is smooth. ROS34PW2 needs one
+//! LU factorisation of `(1/(γh)) I − J` and four right-hand-side evaluations
+//! per step, no Newton iteration, and — being a W-method — keeps its order
+//! with an approximate or outdated Jacobian, which lets the Jacobian be
+//! reused across steps. Its step is limited by accuracy, not stability.
+
+// Index loops mirror the formulas; coefficients are quoted as published.
+#![allow(clippy::needless_range_loop, clippy::excessive_precision)]
+
+use super::hermite::hermite;
+use super::integrator::Integrator;
+use super::lu::DenseLu;
+use super::system::{
+    IntegrationError, OdeSystem, Quantity, Stats, UROUND, check_dims, check_state, error_norm,
+    eval_rhs, first_non_finite, hinit,
+};
+
+/// Number of stages.
+const S: usize = 4;
+
+/// `γ`, the diagonal of the stage matrix Γ.
+pub(crate) const GAMMA: f64 = 0.435866521508459;
+
+/// `α_ij` (strictly lower triangular), Rang & Angermann (2005), ROS34PW2.
+pub(crate) const ALPHA: [[f64; S]; S] = [
+    [0.0, 0.0, 0.0, 0.0],
+    [8.7173304301691801e-1, 0.0, 0.0, 0.0],
+    [8.4457060015369423e-1, -1.1299064236484185e-1, 0.0, 0.0],
+    [0.0, 0.0, 1.0, 0.0],
+];
+
+/// `γ_ij` (lower triangular, `γ_ii = γ`), Rang & Angermann (2005), ROS34PW2.
+pub(crate) const GAMMA_IJ: [[f64; S]; S] = [
+    [GAMMA, 0.0, 0.0, 0.0],
+    [-8.7173304301691801e-1, GAMMA, 0.0, 0.0],
+    [-9.0338057013044082e-1, 5.4180672388095326e-2, GAMMA, 0.0],
+    [
+        2.4212380706095346e-1,
+        -1.2232505839045147,
+        5.4526025533510214e-1,
+        GAMMA,
+    ],
+];
+
+/// Weights of the order-3 solution.
+pub(crate) const B: [f64; S] = [
+    2.4212380706095346e-1,
+    -1.2232505839045147,
+    1.5452602553351020,
+    4.3586652150845900e-1,
+];
+
+/// Weights of the embedded order-2 solution.
+pub(crate) const BHAT: [f64; S] = [
+    3.7810903145819369e-1,
+    -9.6042292212423178e-2,
+    0.5,
+    2.1793326075422950e-1,
+];
+
+/// After this many consecutive attempts rejected for non-finite values the
+/// [`IntegrationError::NonFinite`] is returned.
+const MAX_NONFINITE_RETRIES: usize = 10;
+
+/// Options of [`Ros34Pw2`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ros34Pw2Options {
+    /// Relative tolerance (default 1e-6).
+    pub rtol: f64,
+    /// Absolute tolerance (default 1e-8).
+    pub atol: f64,
+    /// Initial step size; `None` uses Hairer's heuristic with order 3
+    /// (default).
+    pub initial_step: Option<f64>,
+    /// Maximum step size; `None` means `|t_end − t0|` (default).
+    pub max_step: Option<f64>,
+    /// Maximum number of step attempts per start (default 100 000).
+    pub max_steps: usize,
+    /// Reuse a Jacobian for at most this many accepted steps (default 10;
+    /// 1 means a fresh Jacobian every step).
+    pub jacobian_max_age: usize,
+    /// Safety factor (default 0.9).
+    pub safety: f64,
+    /// Lower bound of `h_new / h` (default 0.2).
+    pub facmin: f64,
+    /// Upper bound of `h_new / h` (default 6).
+    pub facmax: f64,
+    /// Use Gustafsson's predictive controller on accepted steps (default
+    /// `true`).
+    pub predictive: bool,
+    /// Include the `∂f/∂t` term for non-autonomous systems, formed by a
+    /// forward difference together with each Jacobian (default `true`).
+    pub time_derivative: bool,
+}
+
+impl Default for Ros34Pw2Options {
+    fn default() -> Self {
+        Self {
+            rtol: 1e-6,
+            atol: 1e-8,
+            initial_step: None,
+            max_step: None,
+            max_steps: 100_000,
+            jacobian_max_age: 10,
+            safety: 0.9,
+            facmin: 0.2,
+            facmax: 6.0,
+            predictive: true,
+            time_derivative: true,
+        }
+    }
+}
+
+/// Transformed coefficients (Hairer–Wanner form, no matrix–vector products).
+#[derive(Debug, Clone)]
+struct Tableau {
+    /// `A = α Γ⁻¹` (strictly lower).
+    a: [[f64; S]; S],
+    /// `C = −Γ⁻¹` below the diagonal.
+    c: [[f64; S]; S],
+    /// `m = bᵀ Γ⁻¹`.
+    m: [f64; S],
+    /// `m − m̂`, with `m̂ = b̂ᵀ Γ⁻¹`.
+    e: [f64; S],
+    /// Stage times `α_i = Σ_j α_ij`.
+    alpha: [f64; S],
+    /// `γ_i = Σ_{j≤i} γ_ij`.
+    gsum: [f64; S],
+}
+
+impl Tableau {
+    fn new() -> Self {
+        let g = &GAMMA_IJ;
+        let mut ginv = [[0.0; S]; S];
+        for i in 0..S {
+            ginv[i][i] = 1.0 / g[i][i];
+            for j in 0..i {
+                let mut s = 0.0;
+                for k in j..i {
+                    s += g[i][k] * ginv[k][j];
+                }
+                ginv[i][j] = -s / g[i][i];
+            }
+        }
+        let mut t = Tableau {
+            a: [[0.0; S]; S],
+            c: [[0.0; S]; S],
+            m: [0.0; S],
+            e: [0.0; S],
+            alpha: [0.0; S],
+            gsum: [0.0; S],
+        };
+        for i in 0..S {
+            for j in 0..i {
+                let mut s = 0.0;
+                for k in j..i {
+                    s += ALPHA[i][k] * ginv[k][j];
+                }
+                t.a[i][j] = s;
+                t.c[i][j] = -ginv[i][j];
+            }
+            t.alpha[i] = ALPHA[i].iter().sum();
+            t.gsum[i] = g[i][..=i].iter().sum();
+        }
+        for j in 0..S {
+            let mut m = 0.0;
+            let mut mh = 0.0;
+            for i in j..S {
+                m += B[i] * ginv[i][j];
+                mh += BHAT[i] * ginv[i][j];
+            }
+            t.m[j] = m;
+            t.e[j] = m - mh;
+        }
+        t
+    }
+}
+
+/// ROS34PW2: L-stable Rosenbrock-W method of order 3(2) with a reused
+/// (finite-difference or analytic) Jacobian and cubic Hermite dense output.
+///
+/// # Method
+///
+/// For `y' = f(t, y)` with `W ≈ ∂f/∂y` and `f_t ≈ ∂f/∂t` (both evaluated at
+/// some earlier point: a W-method only needs *some* matrix), each step solves
+///
+/// ```text
+/// (I − γ h W) k_i = h f(t + α_i h, y + Σ_{j<i} α_ij k_j) + h W Σ_{j<i} γ_ij k_j + γ_i h² f_t,
+/// y1 = y + Σ b_i k_i,     ŷ1 = y + Σ b̂_i k_i,     i = 1..4,
+/// ```
+///
+/// with `α_i = Σ_j α_ij`, `γ_i = Σ_{j≤i} γ_ij` and the coefficients of Rang &
+/// Angermann (2005), "New Rosenbrock W-methods of order 3 for partial
+/// differential algebraic equations of index 1", BIT 45, Table "ROS34PW2":
+/// `γ = 0.435866521508459`, `α21 = 0.87173304301691801`,
+/// `α31 = 0.84457060015369423`, `α32 = −0.11299064236484185`, `α43 = 1`,
+/// `γ21 = −0.87173304301691801`, `γ31 = −0.90338057013044082`,
+/// `γ32 = 0.054180672388095326`, `γ41 = 0.24212380706095346`,
+/// `γ42 = −1.2232505839045147`, `γ43 = 0.54526025533510214`,
+/// `b = (0.24212380706095346, −1.2232505839045147, 1.5452602553351020, γ)`,
+/// `b̂ = (0.37810903145819369, −0.096042292212423178, 0.5, 0.2179332607542295)`.
+/// The method has order 3 for any `W` (W-method), the embedded solution
+/// order 2; its stability function has `R(∞) = 0` (L-stable), and it is
+/// stiffly accurate (`b_i = α_4i + γ_4i`, `α_4 = 1`).
+///
+/// It is implemented in the transformed variables `u_i = Σ_{j≤i} γ_ij k_j`,
+/// which avoid products with `W`:
+/// `((1/(γh)) I − W) u_i = f(t + α_i h, y + Σ a_ij u_j) + Σ (c_ij/h) u_j + γ_i h f_t`,
+/// `y1 = y + Σ m_i u_i`, error `Σ (m_i − m̂_i) u_i`, where `A = αΓ⁻¹`,
+/// `C = −Γ⁻¹` (off-diagonal), `m = bᵀΓ⁻¹`, `m̂ = b̂ᵀΓ⁻¹` are computed from
+/// the published tableau when the integrator is created. The first stage
+/// uses `f(t, y)`, which is the derivative at the end of the previous step.
+///
+/// # Jacobian
+///
+/// `W` is the system's [`OdeSystem::jacobian`] when it returns `Ok(true)`,
+/// otherwise forward differences: column `j` is
+/// `(f(t, y + δ_j e_j) − f(t, y)) / δ_j` with
+/// `δ_j = sqrt(ε · max(1e-5, |y_j|))`, `ε = 2.22e-16` (the increment actually
+/// used is the representable `(y_j + δ_j) − y_j`); `n` evaluations. With
+/// [`Ros34Pw2Options::time_derivative`], `f_t` is the forward difference
+/// `(f(t + δ_t, y) − f(t, y)) / δ_t`, `δ_t = sqrt(ε · max(1e-5, |t|))`, one
+/// more evaluation (it is exactly zero for autonomous systems).
+///
+/// Reuse policy: `W` and `f_t` are evaluated at the start of a step when
+/// none is available (after [`Integrator::start`]), when the current one has
+/// served `jacobian_max_age` accepted steps, or when a step was rejected and
+/// the current `W` was not evaluated at the current state. The iteration
+/// matrix is refactorised (own dense LU with partial pivoting) for every
+/// attempt, since `h` changes. A singular iteration matrix halves the step.
+///
+/// # Step-size control
+///
+/// Error norm `sqrt(mean_i (err_i / (atol + rtol·max(|y_i|, |y1_i|)))²)`;
+/// `h_new = h / max(1/facmax, min(1/facmin, ‖err‖^(1/3) / safety))`. On
+/// accepted steps after the first, Gustafsson's predictive controller (as in
+/// Hairer's RODAS, exponent 1/3) may reduce the step further:
+/// `fac_gus = (h_acc/h) (‖err‖²/err_acc)^(1/3) / safety`. After a rejection
+/// the step may not grow. `|h|` is limited by the maximum step, and the step
+/// is stretched to hit `t_end` when `t + 1.01 h` would pass it.
+///
+/// # Dense output
+///
+/// Cubic Hermite interpolation between `(t, y, f(t, y))` and
+/// `(t + h, y1, f(t + h, y1))`. The end derivative is evaluated once per
+/// accepted step and is the next step's first stage, so the interpolant costs
+/// nothing extra and is C¹; it is third-order accurate in the interior (the
+/// method itself is order 3).
+///
+/// # Restart
+///
+/// [`Integrator::start`] evaluates `f` at the restart state, discards the
+/// Jacobian (the model may have changed at an event), the controller memory
+/// and the rejection flag, and computes a fresh initial step, so a restarted
+/// integration depends only on the restart state.
+///
+/// Non-finite values: a non-finite derivative at the initial point, in a
+/// Jacobian or in a difference quotient is an error at once; a non-finite
+/// stage rejects the attempt and retries with a quarter of the step, up to 10
+/// consecutive times.
+#[derive(Debug, Clone)]
+pub struct Ros34Pw2 {
+    opts: Ros34Pw2Options,
+    tab: Tableau,
+    n: usize,
+    t: f64,
+    t_prev: f64,
+    t_end: f64,
+    h: f64,
+    h_last: f64,
+    hmax: f64,
+    posneg: f64,
+    reject: bool,
+    naccept: usize,
+    nstep: usize,
+    hacc: f64,
+    erracc: f64,
+    nonfinite_streak: usize,
+    pending_nonfinite: Option<(f64, usize, Quantity)>,
+    jac_valid: bool,
+    jac_age: usize,
+    jac_current: bool,
+    jac_refresh: bool,
+    y: Vec<f64>,
+    f0: Vec<f64>,
+    y_prev: Vec<f64>,
+    f_prev: Vec<f64>,
+    ynew: Vec<f64>,
+    fnew: Vec<f64>,
+    errv: Vec<f64>,
+    ystage: Vec<f64>,
+    fstage: Vec<f64>,
+    u: Vec<f64>,
+    jac: Vec<f64>,
+    ft: Vec<f64>,
+    lu: DenseLu,
+    stats: Stats,
+}
+
+enum Attempt {
+    Done(f64),
+    NonFinite(f64, usize, Quantity),
+    Singular,
+}
+
+impl Ros34Pw2 {
+    /// Creates the integrator and its workspace (including the `n × n`
+    /// Jacobian and LU buffers) for `n` states.
+    pub fn new(n: usize, opts: Ros34Pw2Options) -> Self {
+        let v = |k: usize| vec![0.0; k];
+        Self {
+            opts,
+            tab: Tableau::new(),
+            n,
+            t: 0.0,
+            t_prev: 0.0,
+            t_end: 0.0,
+            h: 0.0,
+            h_last: 0.0,
+            hmax: 0.0,
+            posneg: 1.0,
+            reject: false,
+            naccept: 0,
+            nstep: 0,
+            hacc: 0.0,
+            erracc: 0.0,
+            nonfinite_streak: 0,
+            pending_nonfinite: None,
+            jac_valid: false,
+            jac_age: 0,
+            jac_current: false,
+            jac_refresh: false,
+            y: v(n),
+            f0: v(n),
+            y_prev: v(n),
+            f_prev: v(n),
+            ynew: v(n),
+            fnew: v(n),
+            errv: v(n),
+            ystage: v(n),
+            fstage: v(n),
+            u: v(S * n),
+            jac: v(n * n),
+            ft: v(n),
+            lu: DenseLu::new(n),
+            stats: Stats::default(),
+        }
+    }
+
+    /// The options.
+    pub fn options(&self) -> &Ros34Pw2Options {
+        &self.opts
+    }
+
+    /// The step size that the next step will try.
+    pub fn step_size(&self) -> f64 {
+        self.h
+    }
+
+    /// Resets the statistics counters.
+    pub fn reset_stats(&mut self) {
+        self.stats = Stats::default();
+    }
+
+    /// Evaluates `W` and `f_t` at the current state if the reuse policy
+    /// asks for it.
+    fn update_jacobian<Sy: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut Sy,
+    ) -> Result<(), IntegrationError> {
+        let max_age = self.opts.jacobian_max_age.max(1);
+        let needed =
+            !self.jac_valid || self.jac_age >= max_age || (self.jac_refresh && !self.jac_current);
+        if !needed {
+            return Ok(());
+        }
+        let n = self.n;
+        let t = self.t;
+        self.stats.jacobian_evals += 1;
+        let provided = sys
+            .jacobian(t, &self.y, &mut self.jac)
+            .map_err(|source| IntegrationError::Rhs { t, source })?;
+        let eps = f64::EPSILON;
+        if provided {
+            if let Some(k) = first_non_finite(&self.jac) {
+                return Err(IntegrationError::NonFinite {
+                    t,
+                    index: k / n,
+                    quantity: Quantity::Derivative,
+                });
+            }
+        } else {
+            self.ystage.copy_from_slice(&self.y);
+            for j in 0..n {
+                let yj = self.y[j];
+                let delta = (eps * yj.abs().max(1e-5)).sqrt();
+                self.ystage[j] = yj + delta;
+                let d = self.ystage[j] - yj;
+                eval_rhs(sys, t, &self.ystage, &mut self.fstage, &mut self.stats)?;
+                for i in 0..n {
+                    self.jac[i * n + j] = (self.fstage[i] - self.f0[i]) / d;
+                }
+                self.ystage[j] = yj;
+            }
+        }
+        if self.opts.time_derivative {
+            let dt = (eps * t.abs().max(1e-5)).sqrt();
+            let t1 = t + dt;
+            let d = t1 - t;
+            eval_rhs(sys, t1, &self.y, &mut self.fstage, &mut self.stats)?;
+            for i in 0..n {
+                self.ft[i] = (self.fstage[i] - self.f0[i]) / d;
+            }
+        } else {
+            self.ft.fill(0.0);
+        }
+        self.jac_valid = true;
+        self.jac_age = 0;
+        self.jac_current = true;
+        self.jac_refresh = false;
+        Ok(())
+    }
+
+    /// One attempt with step `h` using the current `W`: factorises the
+    /// iteration matrix, computes the stages, `ynew` and the error norm.
+    fn attempt<Sy: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut Sy,
+        h: f64,
+    ) -> Result<Attempt, IntegrationError> {
+        let n = self.n;
+        let t = self.t;
+        let tab = &self.tab;
+        let diag = 1.0 / (h * GAMMA);
+        {
+            let m = self.lu.matrix_mut();
+            for (mij, jij) in m.iter_mut().zip(&self.jac) {
+                *mij = -*jij;
+            }
+            for i in 0..n {
+                m[i * n + i] += diag;
+            }
+        }
+        self.stats.lu_decompositions += 1;
+        if self.lu.factor().is_err() {
+            return Ok(Attempt::Singular);
+        }
+        for i in 0..S {
+            let ts = t + tab.alpha[i] * h;
+            if i == 0 {
+                self.fstage.copy_from_slice(&self.f0);
+            } else {
+                self.ystage.copy_from_slice(&self.y);
+                for j in 0..i {
+                    let a = tab.a[i][j];
+                    let uj = &self.u[j * n..(j + 1) * n];
+                    for (ys, u) in self.ystage.iter_mut().zip(uj) {
+                        *ys += a * u;
+                    }
+                }
+                if let Some(k) = first_non_finite(&self.ystage) {
+                    return Ok(Attempt::NonFinite(ts, k, Quantity::State));
+                }
+                self.stats.rhs_evals += 1;
+                sys.rhs(ts, &self.ystage, &mut self.fstage)
+                    .map_err(|source| IntegrationError::Rhs { t: ts, source })?;
+                if let Some(k) = first_non_finite(&self.fstage) {
+                    return Ok(Attempt::NonFinite(ts, k, Quantity::Derivative));
+                }
+            }
+            let (done, rest) = self.u.split_at_mut(i * n);
+            let ui = &mut rest[..n];
+            ui.copy_from_slice(&self.fstage);
+            for j in 0..i {
+                let c = tab.c[i][j] / h;
+                for (x, u) in ui.iter_mut().zip(&done[j * n..(j + 1) * n]) {
+                    *x += c * u;
+                }
+            }
+            if self.opts.time_derivative {
+                let g = tab.gsum[i] * h;
+                for (x, ft) in ui.iter_mut().zip(&self.ft) {
+                    *x += g * ft;
+                }
+            }
+            self.lu.solve(ui);
+        }
+        self.ynew.copy_from_slice(&self.y);
+        self.errv.fill(0.0);
+        for j in 0..S {
+            let (m, e) = (tab.m[j], tab.e[j]);
+            let uj = &self.u[j * n..(j + 1) * n];
+            for k in 0..n {
+                self.ynew[k] += m * uj[k];
+                self.errv[k] += e * uj[k];
+            }
+        }
+        if let Some(k) = first_non_finite(&self.ynew) {
+            return Ok(Attempt::NonFinite(t + h, k, Quantity::State));
+        }
+        Ok(Attempt::Done(error_norm(
+            &self.errv,
+            &self.y,
+            &self.ynew,
+            self.opts.atol,
+            self.opts.rtol,
+        )))
+    }
+
+    /// Evaluates `f(t + h, ynew)` and, if finite, accepts the step.
+    fn commit<Sy: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut Sy,
+        h: f64,
+        last: bool,
+    ) -> Result<Option<(f64, usize, Quantity)>, IntegrationError> {
+        let t1 = if last { self.t_end } else { self.t + h };
+        self.stats.rhs_evals += 1;
+        sys.rhs(t1, &self.ynew, &mut self.fnew)
+            .map_err(|source| IntegrationError::Rhs { t: t1, source })?;
+        if let Some(k) = first_non_finite(&self.fnew) {
+            return Ok(Some((t1, k, Quantity::Derivative)));
+        }
+        std::mem::swap(&mut self.y_prev, &mut self.y);
+        std::mem::swap(&mut self.f_prev, &mut self.f0);
+        std::mem::swap(&mut self.y, &mut self.ynew);
+        std::mem::swap(&mut self.f0, &mut self.fnew);
+        self.t_prev = self.t;
+        self.t = t1;
+        self.h_last = h;
+        self.jac_age += 1;
+        self.jac_current = false;
+        self.jac_refresh = false;
+        self.stats.steps += 1;
+        Ok(None)
+    }
+
+    fn nonfinite_retry(
+        &mut self,
+        t: f64,
+        index: usize,
+        quantity: Quantity,
+    ) -> Result<(), IntegrationError> {
+        self.stats.rejected += 1;
+        self.nonfinite_streak += 1;
+        self.pending_nonfinite = Some((t, index, quantity));
+        if self.nonfinite_streak > MAX_NONFINITE_RETRIES {
+            return Err(IntegrationError::NonFinite { t, index, quantity });
+        }
+        self.reject = true;
+        self.jac_refresh = true;
+        self.h *= 0.25;
+        Ok(())
+    }
+}
+
+impl Integrator for Ros34Pw2 {
+    fn dim(&self) -> usize {
+        self.n
+    }
+
+    fn start<Sy: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut Sy,
+        t0: f64,
+        y0: &[f64],
+        t_end: f64,
+    ) -> Result<(), IntegrationError> {
+        check_dims(self.n, sys, y0)?;
+        if !t0.is_finite() || !t_end.is_finite() {
+            return Err(IntegrationError::InvalidArgument(
+                "t0 and t_end must be finite",
+            ));
+        }
+        let o = &self.opts;
+        if !(o.rtol >= 0.0 && o.atol >= 0.0 && o.rtol + o.atol > 0.0) {
+            return Err(IntegrationError::InvalidArgument(
+                "tolerances must be >= 0, not both 0",
+            ));
+        }
+        check_state(t0, y0)?;
+        self.y.copy_from_slice(y0);
+        self.y_prev.copy_from_slice(y0);
+        self.t = t0;
+        self.t_prev = t0;
+        self.t_end = t_end;
+        self.h_last = 0.0;
+        self.posneg = if t_end >= t0 { 1.0 } else { -1.0 };
+        self.hmax = self.opts.max_step.unwrap_or(t_end - t0).abs();
+        self.reject = false;
+        self.naccept = 0;
+        self.nstep = 0;
+        self.hacc = 0.0;
+        self.erracc = 0.0;
+        self.nonfinite_streak = 0;
+        self.pending_nonfinite = None;
+        self.jac_valid = false;
+        self.jac_age = 0;
+        self.jac_current = false;
+        self.jac_refresh = false;
+        if t_end == t0 {
+            self.h = 0.0;
+            return Ok(());
+        }
+        eval_rhs(sys, t0, y0, &mut self.f0, &mut self.stats)?;
+        self.f_prev.copy_from_slice(&self.f0);
+        self.h = match self.opts.initial_step {
+            Some(h0) if h0 != 0.0 => h0.abs().min(self.hmax).copysign(self.posneg),
+            _ => hinit(
+                sys,
+                t0,
+                &self.y,
+                &self.f0,
+                self.posneg,
+                3.0,
+                self.hmax,
+                self.opts.atol,
+                self.opts.rtol,
+                &mut self.ystage,
+                &mut self.fstage,
+                &mut self.stats,
+            )?,
+        };
+        Ok(())
+    }
+
+    fn step<Sy: OdeSystem + ?Sized>(&mut self, sys: &mut Sy) -> Result<(), IntegrationError> {
+        if self.t == self.t_end {
+            return Ok(());
+        }
+        let facc1 = 1.0 / self.opts.facmin;
+        let facc2 = 1.0 / self.opts.facmax;
+        let safe = self.opts.safety;
+        loop {
+            if self.nstep > self.opts.max_steps {
+                return Err(IntegrationError::TooManySteps {
+                    t: self.t,
+                    max_steps: self.opts.max_steps,
+                });
+            }
+            if 0.1 * self.h.abs() <= self.t.abs() * UROUND || self.h == 0.0 || !self.h.is_finite() {
+                if let Some((t, index, quantity)) = self.pending_nonfinite {
+                    return Err(IntegrationError::NonFinite { t, index, quantity });
+                }
+                return Err(IntegrationError::StepSizeUnderflow {
+                    t: self.t,
+                    h: self.h,
+                });
+            }
+            let mut last = false;
+            if (self.t + 1.01 * self.h - self.t_end) * self.posneg > 0.0 {
+                self.h = self.t_end - self.t;
+                last = true;
+            }
+            self.nstep += 1;
+            self.update_jacobian(sys)?;
+            let h = self.h;
+            let err = match self.attempt(sys, h)? {
+                Attempt::Done(err) if err.is_finite() => err,
+                Attempt::Done(_) => {
+                    self.nonfinite_retry(self.t + h, 0, Quantity::State)?;
+                    continue;
+                }
+                Attempt::NonFinite(t, k, q) => {
+                    self.nonfinite_retry(t, k, q)?;
+                    continue;
+                }
+                Attempt::Singular => {
+                    self.stats.rejected += 1;
+                    self.reject = true;
+                    self.h *= 0.5;
+                    continue;
+                }
+            };
+            let mut fac = facc2.max(facc1.min(err.cbrt() / safe));
+            let mut hnew = h / fac;
+            if err <= 1.0 {
+                if let Some((t, k, q)) = self.commit(sys, h, last)? {
+                    self.nonfinite_retry(t, k, q)?;
+                    continue;
+                }
+                if self.opts.predictive {
+                    if self.naccept > 0 {
+                        let facgus = (self.hacc / h) * (err * err / self.erracc).cbrt() / safe;
+                        let facgus = facc2.max(facc1.min(facgus));
+                        fac = fac.max(facgus);
+                        hnew = h / fac;
+                    }
+                    self.hacc = h;
+                    self.erracc = err.max(1.0e-2);
+                }
+                self.naccept += 1;
+                self.nonfinite_streak = 0;
+                self.pending_nonfinite = None;
+                if hnew.abs() > self.hmax {
+                    hnew = self.posneg * self.hmax;
+                }
+                if self.reject {
+                    hnew = self.posneg * hnew.abs().min(h.abs());
+                }
+                self.reject = false;
+                self.h = hnew;
+                return Ok(());
+            }
+            self.stats.rejected += 1;
+            self.reject = true;
+            self.jac_refresh = true;
+            self.h = hnew;
+        }
+    }
+
+    fn t(&self) -> f64 {
+        self.t
+    }
+
+    fn y(&self) -> &[f64] {
+        &self.y
+    }
+
+    fn t_prev(&self) -> f64 {
+        self.t_prev
+    }
+
+    fn t_end(&self) -> f64 {
+        self.t_end
+    }
+
+    fn dense_output(&self, t: f64, out: &mut [f64]) {
+        hermite(
+            self.t_prev,
+            self.h_last,
+            &self.y_prev,
+            &self.f_prev,
+            &self.y,
+            &self.f0,
+            t,
+            out,
+        );
+    }
+
+    fn stats(&self) -> Stats {
+        self.stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrate::events::NoObserver;
+    use crate::integrate::test_problems::*;
+
+    #[test]
+    fn rosenbrock_order_conditions() {
+        // Classical Rosenbrock conditions up to order 3 (Hairer–Wanner IV.7,
+        // Table 7.1) with β_ij = α_ij + γ_ij, β'_i = Σ_{j<i} β_ij.
+        let g = GAMMA;
+        let mut beta = [[0.0; S]; S];
+        for i in 0..S {
+            for j in 0..i {
+                beta[i][j] = ALPHA[i][j] + GAMMA_IJ[i][j];
+            }
+        }
+        let alpha: Vec<f64> = (0..S).map(|i| ALPHA[i].iter().sum()).collect();
+        let betap: Vec<f64> = (0..S).map(|i| beta[i].iter().sum()).collect();
+        let sum = |f: &dyn Fn(usize) -> f64| (0..S).map(f).sum::<f64>();
+        let tol = 1e-14;
+        assert!((sum(&|i| B[i]) - 1.0).abs() < tol);
+        assert!((sum(&|i| B[i] * betap[i]) - (0.5 - g)).abs() < tol);
+        assert!((sum(&|i| B[i] * alpha[i] * alpha[i]) - 1.0 / 3.0).abs() < tol);
+        let s3 = sum(&|i| B[i] * (0..S).map(|j| beta[i][j] * betap[j]).sum::<f64>());
+        assert!((s3 - (1.0 / 6.0 - g + g * g)).abs() < tol);
+        // Embedded method: order 2.
+        assert!((sum(&|i| BHAT[i]) - 1.0).abs() < tol);
+        assert!((sum(&|i| BHAT[i] * betap[i]) - (0.5 - g)).abs() < tol);
+        // W-method conditions of order 2 (W arbitrary): Σ b_i α'_i = 1/2 and
+        // Σ b_i γ'_i = −γ separately.
+        let gammap: Vec<f64> = (0..S).map(|i| GAMMA_IJ[i][..i].iter().sum()).collect();
+        assert!((sum(&|i| B[i] * alpha[i]) - 0.5).abs() < tol);
+        assert!((sum(&|i| B[i] * gammap[i]) + g).abs() < tol);
+        // Stiffly accurate: b_i = α_4i + γ_4i, α_4 = 1.
+        for i in 0..S {
+            assert!((B[i] - (ALPHA[3][i] + GAMMA_IJ[3][i])).abs() < tol);
+        }
+        assert_eq!(alpha[3], 1.0);
+    }
+
+    #[test]
+    fn l_stable() {
+        // R(z) = 1 + z bᵀ (I − z Bm)⁻¹ 1 with Bm = α + Γ; R(∞) = 1 − bᵀ Bm⁻¹ 1.
+        let mut bm = [[0.0; S]; S];
+        for i in 0..S {
+            for j in 0..=i {
+                bm[i][j] = ALPHA[i][j] + GAMMA_IJ[i][j];
+            }
+        }
+        // Solve Bm x = 1 (lower triangular).
+        let mut x = [0.0; S];
+        for i in 0..S {
+            let mut s = 1.0;
+            for j in 0..i {
+                s -= bm[i][j] * x[j];
+            }
+            x[i] = s / bm[i][i];
+        }
+        let r_inf = 1.0 - (0..S).map(|i| B[i] * x[i]).sum::<f64>();
+        assert!(r_inf.abs() < 1e-14, "R(inf) = {r_inf}");
+        // |R(iy)| <= 1 on the imaginary axis (A-stability spot check).
+        for k in 0..200 {
+            let y = 10f64.powf(-3.0 + 9.0 * k as f64 / 200.0);
+            let r = stability_function_abs(&bm, 0.0, y);
+            assert!(r <= 1.0 + 1e-12, "|R({y}i)| = {r}");
+        }
+    }
+
+    /// |R(x + iy)| by complex forward substitution.
+    fn stability_function_abs(bm: &[[f64; S]; S], x: f64, y: f64) -> f64 {
+        // (I - z Bm) w = 1, R = 1 + z bᵀ w
+        let (zr, zi) = (x, y);
+        let mut wr = [0.0; S];
+        let mut wi = [0.0; S];
+        for i in 0..S {
+            let (mut sr, mut si) = (1.0, 0.0);
+            for j in 0..i {
+                // + z bm_ij w_j
+                let (ar, ai) = (zr * bm[i][j], zi * bm[i][j]);
+                sr += ar * wr[j] - ai * wi[j];
+                si += ar * wi[j] + ai * wr[j];
+            }
+            // divide by 1 - z bm_ii
+            let (dr, di) = (1.0 - zr * bm[i][i], -zi * bm[i][i]);
+            let d = dr * dr + di * di;
+            wr[i] = (sr * dr + si * di) / d;
+            wi[i] = (si * dr - sr * di) / d;
+        }
+        let (mut rr, mut ri) = (1.0, 0.0);
+        for i in 0..S {
+            let (ar, ai) = (zr * B[i], zi * B[i]);
+            rr += ar * wr[i] - ai * wi[i];
+            ri += ar * wi[i] + ai * wr[i];
+        }
+        (rr * rr + ri * ri).sqrt()
+    }
+
+    fn fixed(p: &Problem, jac: JacMode, max_age: usize, nsteps: usize) -> (f64, f64) {
+        let mut sys = p.sys_with(jac);
+        let mut r = Ros34Pw2::new(
+            p.y0.len(),
+            Ros34Pw2Options {
+                jacobian_max_age: max_age,
+                ..Default::default()
+            },
+        );
+        r.start(&mut sys, 0.0, &p.y0, p.t1).unwrap();
+        let h = p.t1 / nsteps as f64;
+        let mut worst_dense: f64 = 0.0;
+        let mut out = vec![0.0; p.y0.len()];
+        for k in 0..nsteps {
+            r.update_jacobian(&mut sys).unwrap();
+            let Attempt::Done(_) = r.attempt(&mut sys, h).unwrap() else {
+                panic!()
+            };
+            assert!(r.commit(&mut sys, h, k + 1 == nsteps).unwrap().is_none());
+            for th in [0.3, 0.6] {
+                let t = r.t_prev + th * h;
+                r.dense_output(t, &mut out);
+                worst_dense = worst_dense.max(max_err(&out, &p.exact(t)));
+            }
+        }
+        (max_err(&r.y, &p.exact(p.t1)), worst_dense)
+    }
+
+    #[test]
+    fn observed_order_is_three() {
+        for p in problems() {
+            // Reused Jacobians (W-method): the reuse window is kept fixed in
+            // time (age doubles with the number of steps) so that W − J is the
+            // same function of t in both runs.
+            for (jac, age) in [
+                (JacMode::Exact, 1),
+                (JacMode::None, 1),
+                (JacMode::None, 5),
+                (JacMode::Perturbed(0.7), 1),
+                (JacMode::Perturbed(-0.3), 5),
+            ] {
+                let (e1, d1) = fixed(&p, jac, age, 20);
+                let (e2, d2) = fixed(&p, jac, 2 * age - (age == 1) as usize, 40);
+                let order = (e1 / e2).log2();
+                assert!(
+                    (order - 3.0).abs() < 0.3,
+                    "{} {jac:?} age {age}: order {order} ({e1:e} {e2:e})",
+                    p.name
+                );
+                let dorder = (d1 / d2).log2();
+                assert!(dorder > 2.7, "{} {jac:?}: dense order {dorder}", p.name);
+            }
+        }
+    }
+
+    #[test]
+    fn embedded_estimate_has_order_three_locally() {
+        // Local error of the order-2 embedded solution ~ h^3.
+        for p in problems() {
+            let mut sys = p.sys_with(JacMode::Exact);
+            let mut est = |h: f64| {
+                let mut r = Ros34Pw2::new(
+                    p.y0.len(),
+                    Ros34Pw2Options {
+                        rtol: 0.0,
+                        atol: 1.0,
+                        ..Default::default()
+                    },
+                );
+                r.start(&mut sys, 0.0, &p.y0, p.t1).unwrap();
+                r.update_jacobian(&mut sys).unwrap();
+                let Attempt::Done(e) = r.attempt(&mut sys, h).unwrap() else {
+                    panic!()
+                };
+                e
+            };
+            let q = (est(0.02) / est(0.01)).log2();
+            assert!((q - 3.0).abs() < 0.3, "{}: estimate order {q}", p.name);
+        }
+    }
+
+    /// y' = A y, eigenvalues -1 and -1e5, A = Q diag(-1, -1e5) Qᵀ.
+    struct StiffLinear {
+        a: [f64; 4],
+    }
+    impl StiffLinear {
+        fn new() -> Self {
+            let (c, s) = (0.6f64, 0.8f64);
+            let (l1, l2) = (-1.0, -1e5);
+            Self {
+                a: [
+                    c * c * l1 + s * s * l2,
+                    c * s * (l1 - l2),
+                    c * s * (l1 - l2),
+                    s * s * l1 + c * c * l2,
+                ],
+            }
+        }
+        fn exact(&self, t: f64, y0: &[f64]) -> Vec<f64> {
+            let (c, s) = (0.6f64, 0.8f64);
+            let z1 = c * y0[0] + s * y0[1];
+            let z2 = -s * y0[0] + c * y0[1];
+            let (w1, w2) = (z1 * (-t).exp(), z2 * (-1e5 * t).exp());
+            vec![c * w1 - s * w2, s * w1 + c * w2]
+        }
+    }
+    impl OdeSystem for StiffLinear {
+        fn dim(&self) -> usize {
+            2
+        }
+        fn rhs(&mut self, _t: f64, y: &[f64], d: &mut [f64]) -> Result<(), super::super::RhsError> {
+            d[0] = self.a[0] * y[0] + self.a[1] * y[1];
+            d[1] = self.a[2] * y[0] + self.a[3] * y[1];
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn stiff_linear_problem_takes_few_steps() {
+        let mut sys = StiffLinear::new();
+        let y0 = [1.0, 0.5];
+        let mut r = Ros34Pw2::new(
+            2,
+            Ros34Pw2Options {
+                rtol: 1e-6,
+                atol: 1e-8,
+                ..Default::default()
+            },
+        );
+        let mut y = y0;
+        r.solve(&mut sys, 0.0, &mut y, 10.0, &mut [], &mut NoObserver)
+            .unwrap();
+        let exact = sys.exact(10.0, &y0);
+        let err = max_err(&y, &exact);
+        let s = r.stats();
+        println!("stiff linear: err {err:e}, {s:?}");
+        // An explicit method would need > 10 / 3e-5 ≈ 3e5 steps for stability.
+        assert!(s.steps < 400, "{s:?}");
+        assert!(err < 1e-6 * 5.0, "err {err}");
+        assert!(s.jacobian_evals < s.steps, "{s:?}");
+    }
+
+    #[test]
+    fn van_der_pol_stiff_against_tight_reference() {
+        let mu = 1000.0;
+        let t_end = 2000.0;
+        let run = |tol: f64| {
+            let mut r = Ros34Pw2::new(
+                2,
+                Ros34Pw2Options {
+                    rtol: tol,
+                    atol: tol,
+                    max_steps: 2_000_000,
+                    ..Default::default()
+                },
+            );
+            let mut y = [2.0, 0.0];
+            r.solve(
+                &mut VanDerPol { mu },
+                0.0,
+                &mut y,
+                t_end,
+                &mut [],
+                &mut NoObserver,
+            )
+            .unwrap();
+            (y, r.stats())
+        };
+        let (yref, sref) = run(1e-11);
+        let (y, s) = run(1e-6);
+        println!("vdp mu=1000: tol 1e-6 {y:?} {s:?}; reference {yref:?} {sref:?}");
+        let rel = ((y[0] - yref[0]) / yref[0]).abs();
+        assert!(
+            rel < 1e-4,
+            "y1 {} vs {} (rel {rel}); {s:?} ref {sref:?}",
+            y[0],
+            yref[0]
+        );
+        // Two relaxation jumps, yet only a few thousand steps: the step is
+        // limited by accuracy, not by the ~1e3·(y1²−1) stiffness.
+        assert!(s.steps < 3000, "{s:?}");
+        // Independent check of the reference with the explicit method (which
+        // needs ~1e6 stability-limited steps here).
+        let mut dp = crate::integrate::DormandPrince54::new(
+            2,
+            crate::integrate::DormandPrinceOptions {
+                max_steps: 5_000_000,
+                ..Default::default()
+            },
+        );
+        let mut ydp = [2.0, 0.0];
+        dp.solve(
+            &mut VanDerPol { mu },
+            0.0,
+            &mut ydp,
+            t_end,
+            &mut [],
+            &mut NoObserver,
+        )
+        .unwrap();
+        assert!(
+            ((ydp[0] - yref[0]) / yref[0]).abs() < 1e-5,
+            "dopri5 {ydp:?} vs {yref:?}"
+        );
+        assert!(dp.stats().steps > 100 * s.steps);
+        // Finite-difference Jacobian gives the same answer within tolerance.
+        struct VdpFd(VanDerPol);
+        impl OdeSystem for VdpFd {
+            fn dim(&self) -> usize {
+                2
+            }
+            fn rhs(
+                &mut self,
+                t: f64,
+                y: &[f64],
+                d: &mut [f64],
+            ) -> Result<(), super::super::RhsError> {
+                self.0.rhs(t, y, d)
+            }
+        }
+        let mut r = Ros34Pw2::new(
+            2,
+            Ros34Pw2Options {
+                rtol: 1e-6,
+                atol: 1e-6,
+                ..Default::default()
+            },
+        );
+        let mut yfd = [2.0, 0.0];
+        r.solve(
+            &mut VdpFd(VanDerPol { mu }),
+            0.0,
+            &mut yfd,
+            t_end,
+            &mut [],
+            &mut NoObserver,
+        )
+        .unwrap();
+        let rel = ((yfd[0] - yref[0]) / yref[0]).abs();
+        assert!(rel < 1e-3, "fd: rel {rel}");
+    }
+
+    #[test]
+    fn adaptive_tolerance_proportionality() {
+        for p in problems() {
+            let mut prev = f64::INFINITY;
+            for tol in [1e-4, 1e-6, 1e-8, 1e-10] {
+                let mut sys = p.sys();
+                let mut r = Ros34Pw2::new(
+                    p.y0.len(),
+                    Ros34Pw2Options {
+                        rtol: tol,
+                        atol: tol,
+                        ..Default::default()
+                    },
+                );
+                let mut y = p.y0.clone();
+                r.solve(&mut sys, 0.0, &mut y, p.t1, &mut [], &mut NoObserver)
+                    .unwrap();
+                assert_eq!(r.t(), p.t1);
+                let e = max_err(&y, &p.exact(p.t1));
+                assert!(e < 100.0 * tol, "{}: tol {tol} err {e}", p.name);
+                assert!(e < prev, "{}: tol {tol} err {e} prev {prev}", p.name);
+                prev = e;
+            }
+        }
+    }
+
+    #[test]
+    fn non_autonomous_stiff_forcing() {
+        // y' = -1e4 (y - sin t) + cos t, y(0) = 0: y = sin t (Prothero–Robinson).
+        struct Pr;
+        impl OdeSystem for Pr {
+            fn dim(&self) -> usize {
+                1
+            }
+            fn rhs(
+                &mut self,
+                t: f64,
+                y: &[f64],
+                d: &mut [f64],
+            ) -> Result<(), super::super::RhsError> {
+                d[0] = -1e4 * (y[0] - t.sin()) + t.cos();
+                Ok(())
+            }
+        }
+        let mut r = Ros34Pw2::new(
+            1,
+            Ros34Pw2Options {
+                rtol: 1e-6,
+                atol: 1e-8,
+                ..Default::default()
+            },
+        );
+        let mut y = [0.0];
+        r.solve(&mut Pr, 0.0, &mut y, 3.0, &mut [], &mut NoObserver)
+            .unwrap();
+        assert!((y[0] - 3f64.sin()).abs() < 1e-5, "{}", y[0]);
+        assert!(r.stats().steps < 300, "{:?}", r.stats());
+    }
+
+    #[test]
+    fn underflow_past_singularity() {
+        let mut r = Ros34Pw2::new(1, Ros34Pw2Options::default());
+        let mut y = [1.0];
+        match r.solve(&mut Riccati, 0.0, &mut y, 2.0, &mut [], &mut NoObserver) {
+            Err(IntegrationError::StepSizeUnderflow { t, .. }) => {
+                assert!((t - 1.0).abs() < 1e-3, "t = {t}")
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn nan_derivative_is_reported_with_component() {
+        let mut r = Ros34Pw2::new(3, Ros34Pw2Options::default());
+        let mut y = [1.0, 1.0, 1.0];
+        match r.solve(
+            &mut NanAfter { t_nan: 0.5 },
+            0.0,
+            &mut y,
+            1.0,
+            &mut [],
+            &mut NoObserver,
+        ) {
+            Err(IntegrationError::NonFinite { index, quantity, t }) => {
+                assert_eq!(index, 1);
+                assert_eq!(quantity, Quantity::Derivative);
+                assert!(t >= 0.5);
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn jacobian_reuse_policy() {
+        let mut r = Ros34Pw2::new(
+            2,
+            Ros34Pw2Options {
+                jacobian_max_age: 4,
+                rtol: 1e-8,
+                atol: 1e-8,
+                ..Default::default()
+            },
+        );
+        let mut y = [1.0, 0.0];
+        r.solve(&mut Oscillator, 0.0, &mut y, 20.0, &mut [], &mut NoObserver)
+            .unwrap();
+        let s = r.stats();
+        assert!(s.jacobian_evals >= s.steps / 4, "{s:?}");
+        assert!(s.jacobian_evals <= s.steps / 4 + s.rejected + 1, "{s:?}");
+        assert!((y[0] - 20f64.cos()).abs() < 1e-6);
+        // Each FD Jacobian costs n + 1 (f_t) evaluations; each step 4; hinit 1; start 1.
+        assert_eq!(
+            s.rhs_evals,
+            2 + 3 * s.jacobian_evals + 3 * (s.steps + s.rejected) + s.steps
+        );
+    }
+}
