@@ -109,3 +109,62 @@ pub fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
     let scale = a.iter().chain(b).fold(0.0f64, |m, x| m.max(x.abs())).max(1e-300);
     a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs())) / scale
 }
+
+/// A model's equations at fixed variant, constants and inputs, as an ODE
+/// `y' = f(t, y)` with `y = [q, u]`.
+pub struct Ode<'a> {
+    /// The equations.
+    pub system: &'a dyn gsim_system::System,
+    /// The variant.
+    pub variant: usize,
+    /// `[t, q, u, constants, inputs]`, with constants and inputs filled.
+    pub x: Vec<f64>,
+    scratch: gsim_system::Scratch,
+    out: Vec<f64>,
+}
+
+impl<'a> Ode<'a> {
+    /// Default constants (with `overrides` by name) and zero inputs.
+    pub fn new(system: &'a dyn gsim_system::System, variant: usize, overrides: &[(&str, f64)]) -> Self {
+        let info = system.info();
+        let mut x = vec![0.0; info.n_inputs()];
+        let c0 = info.constants_offset();
+        x[c0..c0 + info.constants.len()].copy_from_slice(&info.constant_defaults);
+        for (name, v) in overrides {
+            x[c0 + info.constant(name).unwrap_or_else(|| panic!("no constant {name}"))] = *v;
+        }
+        let out = vec![0.0; info.full_len(variant)];
+        Ode { system, variant, x, scratch: gsim_system::Scratch::for_system(system), out }
+    }
+
+    /// The initial state `[q0, u0]`.
+    pub fn initial(&self) -> Vec<f64> {
+        let info = self.system.info();
+        info.initial_q.iter().chain(&info.initial_u).copied().collect()
+    }
+
+    /// An output at `(t, y)`.
+    pub fn output(&mut self, t: f64, y: &[f64], name: &str) -> f64 {
+        let info = self.system.info();
+        self.x[0] = t;
+        self.x[1..1 + y.len()].copy_from_slice(y);
+        self.system.full(self.variant, &self.x, &mut self.scratch, &mut self.out);
+        let k = info.output(name).unwrap_or_else(|| panic!("no output {name}"));
+        self.out[info.full_len(self.variant) - info.outputs.len() + k]
+    }
+}
+
+impl sim_runtime::integrate::OdeSystem for Ode<'_> {
+    fn dim(&self) -> usize {
+        let i = self.system.info();
+        i.coordinates.len() + i.speeds.len()
+    }
+
+    fn rhs(&mut self, t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), sim_runtime::integrate::RhsError> {
+        self.x[0] = t;
+        self.x[1..1 + y.len()].copy_from_slice(y);
+        self.system.rhs(self.variant, &self.x, &mut self.scratch, &mut self.out);
+        dydt.copy_from_slice(&self.out[..y.len()]);
+        Ok(())
+    }
+}

@@ -106,3 +106,61 @@ fn given_and_derived_kinematics_give_the_same_equations() {
         }
     }
 }
+
+/// Appendix B's grouping of the 12-segment club gives Appendix C's INPUT
+/// lines (Table 2.1.1.1) to the digits printed there.
+#[test]
+fn shaftspecs_reproduces_the_four_segment_club() {
+    let m = model("shaftspecs.gmodel");
+    let interp = Interpreter::new(&m).unwrap();
+    let mut x = vec![0.0];
+    x.extend(m.coordinates.iter().map(|c| c.initial));
+    x.extend(m.speeds.iter().map(|s| s.initial));
+    x.extend(m.constants.iter().map(|c| c.value));
+    let e = eval(&interp, 0, &x);
+    let out = |name: &str| e.outputs[interp.layout.outputs.iter().position(|o| o == name).unwrap()];
+    // (output, value printed in Appendix C, digits after the decimal point)
+    let printed = [
+        ("MC4", 0.53385, 5),
+        ("MD4", 0.021, 3),
+        ("ME4", 0.0201, 4),
+        ("MF4", 0.2129, 4),
+        ("L5D", 0.05550716, 8),
+        ("L7D", 0.1490476, 7),
+        ("L9D", 0.149005, 6),
+        ("L11D", 0.2174025, 7),
+        ("L13D", 0.05166745, 8),
+        ("L14D", 0.04697041, 8),
+        ("IC1D", 0.0006287, 7),
+        ("IC2D", 0.001181059, 9),
+        ("IC3D", 0.001181059, 9),
+        ("ID1D", 0.0000009, 7),
+        ("ID2D", 0.000157931, 9),
+        ("IE1D", 0.00000051, 8),
+        ("IE2D", 0.0001509901, 10),
+        ("IF1D", 0.0004199793, 10),
+        ("IF2D", 0.0006621033, 10),
+        ("IF3D", 0.0008792326, 10),
+    ];
+    for (name, value, digits) in printed {
+        let got = out(name);
+        let half_ulp = 0.5 * 10f64.powi(-digits) * (1.0 + 1e-9);
+        assert!((got - value).abs() <= half_ulp, "{name}: {got} does not round to {value}");
+    }
+}
+
+/// club4.gmodel repeats golfer6's club: the shared constants must agree.
+#[test]
+fn club4_and_golfer6_share_their_club() {
+    let (g, c) = (model("golfer6.gmodel"), model("club4.gmodel"));
+    let mut shared = 0;
+    for k in &c.constants {
+        if let Some(j) = g.constant(&k.name) {
+            assert_eq!(g.constants[j.index()].value, k.value, "{} differs", k.name);
+            shared += 1;
+        }
+    }
+    assert!(shared >= 30, "only {shared} shared constants");
+    let names = |m: &model_dsl::Model| m.parameter_sets.iter().map(|p| (p.name.clone(), p.values.len())).collect::<Vec<_>>();
+    assert_eq!(names(&g), names(&c));
+}
