@@ -8,6 +8,7 @@
 //! unit rotation axes (checked where they are written).
 
 use super::Checker;
+use super::declare::Key;
 use crate::diag::Diagnostic;
 use crate::model::*;
 use std::collections::HashSet;
@@ -35,6 +36,9 @@ impl Checker<'_> {
             }
             if self.model.frames[i].orientation.is_none() {
                 let n = self.model.frames[i].name.clone();
+                if self.failed.contains(&Key::Orient(n.clone())) {
+                    continue; // its simprot/dircos has its own error
+                }
                 self.error(self.spans.frames[i], format!("frame `{n}` has no orientation; add `simprot(PARENT, {n}, axis, angle)` or `dircos(...)`"));
                 continue;
             }
@@ -77,10 +81,12 @@ impl Checker<'_> {
             if o.parent != p {
                 let pn = &self.model.frames[o.parent.index()].name;
                 self.error(span, format!("`{name}` is oriented relative to `{pn}`, so its kinematic equations are `kindiffs({pn}, {name})`"));
+                self.failed.insert(Key::Kindiffs(name));
                 continue;
             }
             if frame.angular_velocity.is_none() {
                 self.error(span, format!("`kindiffs` derives coordinate rates from a given angular velocity; give `W_{name}_{}>`", self.model.frames[p.index()].name));
+                self.failed.insert(Key::Kindiffs(name));
                 continue;
             }
             let angles: Vec<Expr> = match &o.rotation {
@@ -144,6 +150,9 @@ impl Checker<'_> {
             if let Qdot::Given(Expr::Num(v)) = &self.model.coordinates[i].qdot {
                 if v.is_nan() {
                     let n = self.model.coordinates[i].name.clone();
+                    if self.failed.contains(&Key::Kin(n.clone())) {
+                        continue; // its `Q' = ...` has its own error
+                    }
                     self.error(self.spans.coordinates[i], format!("coordinate `{n}` has no kinematic equation; add `{n}' = ...` (e.g. a speed)"));
                 }
             }
@@ -157,7 +166,12 @@ impl Checker<'_> {
             self.error(span, "the model has no bodies or particles, so it has no dynamics");
             return;
         }
-        let unlocated: Vec<usize> = (0..n).filter(|&i| self.model.points[i].position.is_none()).collect();
+        // A point whose position statement failed is neither the origin nor
+        // reported as unlocated: its statement's own error says why.
+        let unlocated: Vec<usize> = (0..n)
+            .filter(|&i| self.model.points[i].position.is_none())
+            .filter(|&i| !self.failed.contains(&Key::Pos(self.model.points[i].name.clone())))
+            .collect();
         // The origin: preferably a plain point (not a mass centre or particle).
         let origin = unlocated
             .iter()
@@ -203,7 +217,9 @@ impl Checker<'_> {
             let name = self.model.bodies[i].name.clone();
             let span = self.spans.bodies[i];
             if !self.mass_at.contains_key(&b) {
-                self.error(span, format!("body `{name}` has no mass; add `mass {name} = ...`"));
+                if !self.failed.contains(&Key::Mass(name.clone())) {
+                    self.error(span, format!("body `{name}` has no mass; add `mass {name} = ...`"));
+                }
             } else if let Some(m) = self.const_value(&self.model.bodies[i].mass) {
                 let at = self.mass_at[&b];
                 if m < 0.0 {
@@ -213,6 +229,9 @@ impl Checker<'_> {
                 }
             }
             if !self.inertia_at.contains_key(&b) {
+                if self.failed.contains(&Key::Inertia(name.clone())) {
+                    continue;
+                }
                 self.error(span, format!("body `{name}` has no inertia; add `inertia {name}, I1, I2, I3` (use a particle for a point mass)"));
                 continue;
             }
@@ -240,8 +259,8 @@ impl Checker<'_> {
         for i in 0..self.model.points.len() {
             if let Some(m) = &self.model.points[i].mass {
                 if let Some(v) = self.const_value(m) {
-                    if v <= 0.0 || !v.is_finite() {
-                        let p = self.model.points[i].name.clone();
+                    let p = self.model.points[i].name.clone();
+                    if (v <= 0.0 || !v.is_finite()) && !self.failed.contains(&Key::Mass(p.clone())) {
                         self.error(self.spans.points[i], format!("the mass of particle `{p}` must be positive, found {v} kg (set it with `mass {p} = ...`)"));
                     }
                 }
@@ -249,31 +268,88 @@ impl Checker<'_> {
         }
     }
 
-    /// How many independent rotation angles orient `frame` in N (0 when it is
-    /// fixed, 1 for a body turning about a single axis). Only bodies with more
-    /// than one are bound by the triangle inequality: a torso turning about one
-    /// axis feels only the moment about that axis.
+    /// How many independent rotation axes orient `frame` in N: 0 when it is
+    /// fixed, 1 when every varying rotation on the way from N turns about
+    /// one and the same direction (a torso turning about N3, even through a
+    /// pelvis turning about N3 too), 2 otherwise. Only bodies with more than
+    /// one are bound by the triangle inequality: a body turning about one
+    /// axis feels only the moment about it. Parallelism is checked at the
+    /// initial configuration, which is exact: rotations about a direction
+    /// leave vectors parallel to it unchanged.
     fn rotation_axes(&self, frame: FrameId) -> usize {
-        let mut count = 0;
+        let mut chain = Vec::new();
         let mut cur = frame;
-        let mut guard = 0;
         while let Some(o) = &self.model.frames[cur.index()].orientation {
-            let varying = |e: &Expr| self.const_value(e).is_none();
-            count += match &o.rotation {
-                Rotation::Simple { angle, .. } => usize::from(varying(angle)),
-                Rotation::Sequence { angles, .. } => angles.iter().filter(|a| varying(a)).count(),
-                Rotation::Matrix(m) => 3 * usize::from(m.iter().flatten().any(varying)),
-            };
+            chain.push((cur, o.clone()));
             cur = o.parent;
-            guard += 1;
-            if guard > self.model.frames.len() {
-                break;
+            if chain.len() > self.model.frames.len() {
+                return 2;
             }
         }
-        count
+        chain.reverse();
+        let mut rot = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        let mut axis: Option<[f64; 3]> = None;
+        for (_, o) in &chain {
+            let varying = |e: &Expr| self.const_value(e).is_none();
+            let (local, varies_about) = match &o.rotation {
+                Rotation::Simple { axis: a, angle, .. } => {
+                    let n: Option<Vec<f64>> = a.iter().map(|x| self.const_value(x)).collect();
+                    let (Some(n), Some(th)) = (n, self.eval_default(angle, true)) else { return 2 };
+                    let n = [n[0], n[1], n[2]];
+                    (rodrigues(n, th), varying(angle).then_some(n))
+                }
+                Rotation::Sequence { angles, .. } if angles.iter().all(|a| !varying(a)) => {
+                    let Some(m) = self.sequence_matrix(&o.rotation) else { return 2 };
+                    (m, None)
+                }
+                Rotation::Matrix(m) if m.iter().flatten().all(|x| !varying(x)) => {
+                    let mut out = [[0.0; 3]; 3];
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            let Some(v) = self.eval_default(&m[i][j], true) else { return 2 };
+                            out[i][j] = v;
+                        }
+                    }
+                    (out, None)
+                }
+                _ => return 2,
+            };
+            if let Some(n) = varies_about {
+                let d = [0, 1, 2].map(|i| rot[i][0] * n[0] + rot[i][1] * n[1] + rot[i][2] * n[2]);
+                match axis {
+                    None => axis = Some(d),
+                    Some(a) => {
+                        let c = [a[1] * d[2] - a[2] * d[1], a[2] * d[0] - a[0] * d[2], a[0] * d[1] - a[1] * d[0]];
+                        if c.iter().map(|x| x * x).sum::<f64>() > 1e-18 {
+                            return 2;
+                        }
+                    }
+                }
+            }
+            rot = matmul3(&rot, &local);
+        }
+        usize::from(axis.is_some())
+    }
+
+    /// Direction cosines of a rotation sequence with constant angles.
+    fn sequence_matrix(&self, r: &Rotation) -> Option<[[f64; 3]; 3]> {
+        let Rotation::Sequence { axes, body_fixed, angles } = r else { return None };
+        let mut ms = Vec::new();
+        for (k, a) in axes.iter().zip(angles) {
+            let mut n = [0.0; 3];
+            n[*k] = 1.0;
+            ms.push(rodrigues(n, self.eval_default(a, true)?));
+        }
+        let (a, b, c) = if *body_fixed { (&ms[0], &ms[1], &ms[2]) } else { (&ms[2], &ms[1], &ms[0]) };
+        Some(matmul3(&matmul3(a, b), c))
     }
 
     fn validate_speeds(&mut self) {
+        // A speed may be unused only because the kinematic equation or the
+        // velocity that uses it failed to check; that error is enough.
+        if self.failed.iter().any(|k| matches!(k, Key::Kin(_) | Key::Kindiffs(_) | Key::AngVel(_) | Key::Vel(_))) {
+            return;
+        }
         let mut used: HashSet<SpeedId> = HashSet::new();
         let collect = |e: &Expr, used: &mut HashSet<SpeedId>| collect_speeds(&self.model, e, used);
         for c in &self.model.coordinates {
@@ -326,7 +402,15 @@ impl Checker<'_> {
         let aux = self.model.speeds.iter().filter(|s| s.auxiliary).count();
         let r = self.model.reactions.len();
         if r != aux {
-            let span = self.spans.speeds.iter().zip(&self.model.speeds).find(|(_, s)| s.auxiliary).map(|(sp, _)| *sp);
+            // Point at the first one left over: the reaction without an
+            // auxiliary speed, or the auxiliary speed without a reaction (not at
+            // the Newtonian frame, which has nothing to do with it).
+            let span = if r > aux {
+                let name = &self.model.reactions[aux].name;
+                self.scope.get(name).map(|(_, sp)| *sp)
+            } else {
+                self.spans.speeds.iter().zip(&self.model.speeds).filter(|(_, s)| s.auxiliary).nth(r).map(|(sp, _)| *sp)
+            };
             let span = span.or(self.spans.frames.first().copied()).expect("the model has a frame");
             self.error(
                 span,
@@ -427,6 +511,34 @@ fn collect_speeds_vec(m: &Model, e: &VecExpr, out: &mut HashSet<SpeedId>) {
         VecExpr::Named(v) => collect_speeds_vec(m, &m.vectors[v.index()].expr, out),
         _ => {}
     }
+}
+
+/// Rotation by `th` about the unit axis `n`: `C_parent_child`.
+fn rodrigues(n: [f64; 3], th: f64) -> [[f64; 3]; 3] {
+    let (s, c) = th.sin_cos();
+    let mut m = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            m[i][j] = (1.0 - c) * n[i] * n[j] + if i == j { c } else { 0.0 };
+        }
+    }
+    m[0][1] -= s * n[2];
+    m[0][2] += s * n[1];
+    m[1][0] += s * n[2];
+    m[1][2] -= s * n[0];
+    m[2][0] -= s * n[1];
+    m[2][1] += s * n[0];
+    m
+}
+
+fn matmul3(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let mut m = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            m[i][j] = (0..3).map(|k| a[i][k] * b[k][j]).sum();
+        }
+    }
+    m
 }
 
 /// Eigenvalues of a symmetric 3×3 matrix, ascending (cyclic Jacobi: accurate
