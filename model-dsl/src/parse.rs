@@ -3,7 +3,7 @@
 //! readable diagnostics.
 
 use crate::ast::*;
-use crate::diag::Diagnostics;
+use crate::diag::{Diagnostic, Diagnostics};
 use crate::source::{FileId, Span};
 use crate::split::{Piece, split};
 use pest::Parser as _;
@@ -110,6 +110,11 @@ fn report_syntax(file: FileId, base: usize, src: &str, err: pest::error::Error<R
             let mut wanted: Vec<&str> = positives.iter().filter_map(|r| describe(*r)).collect();
             wanted.sort_unstable();
             wanted.dedup();
+            // Names, strings and sets are expressions to the grammar, but
+            // "expected a quoted file name" after `X = 1 +` only confuses.
+            if wanted.contains(&"an expression") {
+                wanted.retain(|w| !matches!(*w, "a name" | "a vector name" | "a quoted file name" | "`{...}`"));
+            }
             if pos == 0 {
                 format!("syntax error: not a statement, found {found}")
             } else if wanted.is_empty() {
@@ -126,7 +131,56 @@ fn report_syntax(file: FileId, base: usize, src: &str, err: pest::error::Error<R
             message.push_str(hint);
         }
     }
-    diags.error(Span::new(file, base + pos, base + end), message);
+    if rest.starts_with('"') && !rest[1..].contains('"') {
+        message.push_str("; the string is never closed (a string ends on its line)");
+    }
+    // Running out of statement inside a bracket: say which bracket, and where
+    // it was opened (the pest message alone only lists what could follow).
+    let unclosed = if rest.is_empty() { unclosed_bracket(src) } else { None };
+    let mut d = Diagnostic::error(Span::new(file, base + pos, base + end), message);
+    if let Some(at) = unclosed {
+        let b = &src[at..at + 1];
+        d.message.push_str(&format!("; the `{b}` is never closed"));
+        d = d.with_note(Span::new(file, base + at, base + at + 1), format!("`{b}` opened here"));
+    }
+    diags.push(d);
+}
+
+/// Byte offset of the innermost bracket of `src` left open at its end (outside
+/// strings and comments), if any.
+fn unclosed_bracket(src: &str) -> Option<usize> {
+    let mut stack: Vec<(usize, u8)> = Vec::new();
+    let bytes = src.as_bytes();
+    let mut i = 0;
+    while i < bytes.len() {
+        match bytes[i] {
+            b'"' => {
+                i += 1;
+                while i < bytes.len() && bytes[i] != b'"' && bytes[i] != b'\n' {
+                    i += 1;
+                }
+            }
+            b'%' => {
+                while i < bytes.len() && bytes[i] != b'\n' {
+                    i += 1;
+                }
+            }
+            c @ (b'(' | b'[' | b'{') => stack.push((i, c)),
+            c @ (b')' | b']' | b'}') => {
+                let open = match c {
+                    b')' => b'(',
+                    b']' => b'[',
+                    _ => b'{',
+                };
+                if stack.last().is_some_and(|(_, o)| *o == open) {
+                    stack.pop();
+                }
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    stack.last().map(|(at, _)| *at)
 }
 
 fn join_or(items: &[&str]) -> String {
@@ -162,6 +216,11 @@ fn describe(rule: Rule) -> Option<&'static str> {
 /// Hints for Autolev statements that have a different form here.
 fn autolev_hint(src: &str) -> Option<&'static str> {
     let word: String = src.chars().take_while(|c| c.is_ascii_alphanumeric() || *c == '_').collect();
+    // `output` and `constrain` are also keywords here: a syntax error in
+    // `output X = (1 +` must not be answered with "write `output NAME = expr`".
+    if matches!(word.as_str(), "output" | "constrain") {
+        return None;
+    }
     Some(match word.to_ascii_uppercase().as_str() {
         "DEGREES" => "angles are radians inside; write degrees as `30 deg`",
         "AUTOZ" | "SAVE" | "CODE" | "ANIMATE" | "PAUSE" => "Autolev's session commands have no equivalent; delete the line",
@@ -416,7 +475,9 @@ impl Cx {
                     let mut it = part.into_inner();
                     let atom = it.next().expect("atom").as_str().to_string();
                     let pow: i32 = it.next().map_or(1, |e| e.as_str().parse().unwrap_or(i32::MAX));
-                    factors.push((atom, sign * pow));
+                    // Saturating: `s^-2147483648` must not overflow; the unit
+                    // check then reports the exponent as too large.
+                    factors.push((atom, pow.saturating_mul(sign)));
                 }
                 r => unreachable!("unit part {r:?}"),
             }

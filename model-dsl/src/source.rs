@@ -59,7 +59,12 @@ impl SourceFile {
         let offset = offset.min(self.text.len());
         let line = self.line_starts.partition_point(|&s| s <= offset) - 1;
         let start = self.line_starts[line];
-        let col = self.text[start..floor_char_boundary(&self.text, offset)].chars().count();
+        let mut col = self.text[start..floor_char_boundary(&self.text, offset)].chars().count();
+        // A byte order mark is invisible in an editor: columns on line 1 count
+        // from after it.
+        if line == 0 && self.text.starts_with('\u{feff}') {
+            col = col.saturating_sub(1);
+        }
         (line + 1, col + 1)
     }
 
@@ -67,7 +72,9 @@ impl SourceFile {
     pub fn line_text(&self, line: usize) -> &str {
         let start = self.line_starts[line - 1];
         let end = self.line_starts.get(line).copied().unwrap_or(self.text.len());
-        self.text[start..end].trim_end_matches(['\n', '\r'])
+        let text = self.text[start..end].trim_end_matches(['\n', '\r']);
+        // Without the byte order mark, to match `line_col`.
+        if line == 1 { text.strip_prefix('\u{feff}').unwrap_or(text) } else { text }
     }
 }
 

@@ -78,7 +78,9 @@ fn logical_lines(text: &str) -> Vec<(usize, usize)> {
     let mut depth: i32 = 0;
     let mut start: Option<usize> = None;
     let mut last_sig: Option<(usize, u8)> = None; // last significant byte and its index
-    let mut i = 0;
+    // A UTF-8 byte order mark (Windows editors write one) is not part of the
+    // first statement.
+    let mut i = if text.starts_with('\u{feff}') { '\u{feff}'.len_utf8() } else { 0 };
     let mut in_string = false;
     while i < bytes.len() {
         let c = bytes[i];
@@ -89,6 +91,11 @@ fn logical_lines(text: &str) -> Vec<(usize, usize)> {
             } else if c == b'\n' {
                 in_string = false; // unterminated string: the parser will say so
                 continue;
+            } else if !matches!(c, b' ' | b'\t' | b'\r') {
+                // Keep an unterminated string's text in its statement, so the
+                // error shows it; recorded as a quote, so that a trailing `,`
+                // inside the string does not continue the statement.
+                last_sig = Some((i, b'"'));
             }
             i += 1;
             continue;

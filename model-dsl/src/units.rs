@@ -40,13 +40,26 @@ impl Dims {
     pub const INERTIA: Dims = Dims { mass: 1, length: 2, time: 0 };
 
     /// Product of two quantities' dimensions.
+    ///
+    /// Exponents saturate at ±127 instead of overflowing (`m^100*m^100` is
+    /// reachable from model text and must not panic); no physical quantity
+    /// comes near, and a saturated exponent never equals one the checker
+    /// expects, so such a unit is still reported as wrong.
     pub fn mul(self, o: Dims) -> Dims {
-        Dims { mass: self.mass + o.mass, length: self.length + o.length, time: self.time + o.time }
+        Dims {
+            mass: self.mass.saturating_add(o.mass),
+            length: self.length.saturating_add(o.length),
+            time: self.time.saturating_add(o.time),
+        }
     }
 
-    /// Quotient.
+    /// Quotient (saturating like [`Dims::mul`]).
     pub fn div(self, o: Dims) -> Dims {
-        Dims { mass: self.mass - o.mass, length: self.length - o.length, time: self.time - o.time }
+        Dims {
+            mass: self.mass.saturating_sub(o.mass),
+            length: self.length.saturating_sub(o.length),
+            time: self.time.saturating_sub(o.time),
+        }
     }
 
     /// Integer power.
@@ -87,8 +100,9 @@ impl fmt::Display for Dims {
         }
         let mut num = Vec::new();
         let mut den = Vec::new();
-        for (e, s) in [(self.mass, "kg"), (self.length, "m"), (self.time, "s")] {
-            let part = |e: i8| if e == 1 { s.to_string() } else { format!("{s}^{e}") };
+        // Widened: `-e` of an exponent of -128 does not fit in an i8.
+        for (e, s) in [(i16::from(self.mass), "kg"), (i16::from(self.length), "m"), (i16::from(self.time), "s")] {
+            let part = |e: i16| if e == 1 { s.to_string() } else { format!("{s}^{e}") };
             if e > 0 {
                 num.push(part(e));
             } else if e < 0 {

@@ -1,8 +1,8 @@
 //! Deterministic mutation fuzzing of the whole pipeline (`compile_str`).
 //!
-//! Every `.gmodel` file in `models/` (read at test time), plus a few small
+//! Every `.gmodel` file under `models/` (read at test time), plus two small
 //! seeds for constructs the reference model does not use (loops, ranges,
-//! `dircos`, `kindiffs`, particles, point springs, constraints, dyadics), is
+//! `dircos`, `kindiffs`, particles, point springs, dyadics, locks), is
 //! mutated the way people and editors break files: truncation, deleted,
 //! duplicated, swapped and joined lines, misspelt names, ASCII garbage, odd
 //! Unicode, extreme numbers, deleted brackets, stray keywords. Each mutant must
@@ -192,14 +192,24 @@ fn models_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("models")
 }
 
+/// Every `.gmodel` file under `dir`, subfolders included.
+fn model_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let entries = std::fs::read_dir(dir).unwrap_or_else(|e| panic!("cannot read {}: {e}", dir.display()));
+    for entry in entries {
+        let path = entry.expect("directory entry").path();
+        if path.is_dir() {
+            model_files(&path, out);
+        } else if path.extension().is_some_and(|x| x == "gmodel") {
+            out.push(path);
+        }
+    }
+}
+
 /// The corpus: every model file, then the extra seeds.
 fn corpus() -> Vec<(PathBuf, String)> {
     let dir = models_dir();
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("cannot read {}: {e}", dir.display()))
-        .map(|e| e.expect("directory entry").path())
-        .filter(|p| p.extension().is_some_and(|x| x == "gmodel"))
-        .collect();
+    let mut files = Vec::new();
+    model_files(&dir, &mut files);
     files.sort();
     assert!(!files.is_empty(), "no .gmodel files in {}", dir.display());
     let mut out: Vec<(PathBuf, String)> = files
@@ -370,7 +380,8 @@ fn mutate(rng: &mut Rng, s: &mut String) {
             if a > 0 && s[..a].ends_with(|c: char| c.is_ascii_alphanumeric() || c == '_') && rng.random_bool(0.7) {
                 return;
             }
-            s.replace_range(a..b, *pick(rng, NUMBERS));
+            let number = *pick::<&str>(rng, NUMBERS);
+            s.replace_range(a..b, number);
         }
         // Delete a bracket.
         8 => {
@@ -393,7 +404,8 @@ fn mutate(rng: &mut Rng, s: &mut String) {
         // A statement fragment somewhere.
         10 | 11 => {
             let at = if rng.random_bool(0.5) && !ls.is_empty() { pick(rng, &ls).0 } else { boundary(rng, s) };
-            s.insert_str(at, *pick(rng, FRAGMENTS));
+            let fragment = *pick::<&str>(rng, FRAGMENTS);
+            s.insert_str(at, fragment);
         }
         // Delete a random span of characters.
         12 => {

@@ -23,7 +23,7 @@ const RESERVED: &[&str] = &[
 ];
 
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
-enum Key {
+pub(crate) enum Key {
     Orient(String),
     AngVel(String),
     Kin(String),
@@ -184,7 +184,7 @@ impl Checker<'_> {
         self.scope.contains_key(a.name.as_str())
     }
 
-    fn keys(&self, stmt: &Stmt) -> Vec<Key> {
+    pub(crate) fn keys(&self, stmt: &Stmt) -> Vec<Key> {
         let s = |n: &Name| n.as_str().to_string();
         match &stmt.kind {
             StmtKind::Mass(items) => items.iter().map(|a| Key::Mass(s(&a.name))).collect(),

@@ -109,6 +109,11 @@ pub(crate) struct Checker<'a> {
     pub(crate) pending_joint_springs: Vec<(usize, CoordId, Span)>,
     /// Locks whose statement had errors (kept so lock ids stay aligned).
     pub(crate) broken_locks: std::collections::HashSet<usize>,
+    /// What statements that reported an error tried to define. The whole-model
+    /// checks skip "X has no orientation / mass / position / kinematic
+    /// equation" for these: the user did write X, and its own error says why it
+    /// did not take.
+    pub(crate) failed: std::collections::HashSet<declare::Key>,
 }
 
 /// The result of checking: the model (if there were no errors), its spans and
@@ -152,6 +157,7 @@ pub fn check(sources: &SourceMap, stmts: &[Stmt], name: &str) -> Checked {
         pending_kindiffs: Vec::new(),
         pending_joint_springs: Vec::new(),
         broken_locks: Default::default(),
+        failed: Default::default(),
     };
     c.declare();
     c.statements();
