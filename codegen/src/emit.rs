@@ -31,17 +31,16 @@ pub fn emit_module(eq: &Equations, module: &str, source_hash: u64) -> Result<Tok
     let module = rust_ident(module, &mut HashSet::new());
     let info = &eq.info;
     let n_inputs = eq.layout.n_inputs();
-    let mut tapes: Vec<(String, Tape)> = Vec::new();
+    let mut tapes: Vec<(String, Option<String>, Tape)> = Vec::new();
     for v in 0..eq.variants.len() {
         let t = eq.tapes(v)?;
-        tapes.push((format!("rhs_{v}"), t.rhs));
-        tapes.push((format!("full_{v}"), t.full));
+        tapes.push((format!("full_{v}"), Some(format!("rhs_{v}")), t.full));
     }
-    tapes.push(("aux".to_string(), eq.aux_tape()?));
+    tapes.push(("aux".to_string(), None, eq.aux_tape()?));
     let mut functions = Vec::new();
     let mut scratch = 0usize;
-    for (name, tape) in &tapes {
-        let (tokens, slots) = emit_tape(name, tape, n_inputs);
+    for (name, prefix, tape) in &tapes {
+        let (tokens, slots) = emit_tape(name, prefix.as_deref(), tape, n_inputs);
         scratch = scratch.max(slots);
         functions.push(tokens);
     }
@@ -194,13 +193,32 @@ fn lit_f64(v: f64) -> TokenStream {
     }
 }
 
-/// One tape as chunked functions; returns the tokens and the scratch slots used.
-fn emit_tape(name: &str, tape: &Tape, n_inputs: usize) -> (TokenStream, usize) {
+/// One tape as chunked functions with two entry points: `<prefix_name>`
+/// runs the chunks of the tape's prefix and writes its outputs, `<name>` runs
+/// them all and writes every output (for a variant: `rhs_v` and `full_v`).
+/// Returns the tokens and the scratch slots used.
+fn emit_tape(name: &str, prefix_name: Option<&str>, tape: &Tape, n_inputs: usize) -> (TokenStream, usize) {
     let n = tape.ops.len();
-    let chunk_of = |i: usize| i / CHUNK;
-    let n_chunks = n.div_ceil(CHUNK).max(1);
-    // Last chunk using each register; outputs count as uses in the last chunk.
-    let mut last_use = vec![None::<usize>; n];
+    // Chunk boundaries: every CHUNK operations, and at the end of the prefix.
+    let mut bounds = Vec::new();
+    let mut start = 0;
+    for end in [tape.prefix_ops, n] {
+        while start < end {
+            let e = (start + CHUNK).min(end);
+            bounds.push((start, e));
+            start = e;
+        }
+    }
+    if bounds.is_empty() {
+        bounds.push((0, 0));
+    }
+    let n_chunks = bounds.len();
+    let mut chunk_of = vec![0usize; n];
+    for (c, &(lo, hi)) in bounds.iter().enumerate() {
+        chunk_of[lo..hi].iter_mut().for_each(|x| *x = c);
+    }
+    // Inputs and constants are read in place, never bound.
+    let inline = |i: usize| matches!(tape.ops[i], Op::Input(_) | Op::Const(_));
     let operands = |op: &Op| -> Vec<u32> {
         match *op {
             Op::Input(_) | Op::Const(_) => vec![],
@@ -209,25 +227,27 @@ fn emit_tape(name: &str, tape: &Tape, n_inputs: usize) -> (TokenStream, usize) {
             Op::Eig3(_, m) => m.to_vec(),
         }
     };
+    // Last chunk using each register; outputs are used after every chunk.
+    let mut last_use = vec![None::<usize>; n];
     for (i, op) in tape.ops.iter().enumerate() {
         for a in operands(op) {
-            let c = chunk_of(i);
             let e = &mut last_use[a as usize];
-            *e = Some(e.map_or(c, |x: usize| x.max(c)));
+            *e = Some(e.map_or(chunk_of[i], |x: usize| x.max(chunk_of[i])));
         }
     }
     for &o in &tape.outputs {
-        last_use[o as usize] = Some(n_chunks - 1);
+        last_use[o as usize] = Some(n_chunks);
     }
     // Scratch slots for values that cross a chunk boundary, reused once dead.
     let mut slot = vec![None::<usize>; n];
     let mut free: Vec<usize> = Vec::new();
     let mut n_slots = 0;
     let mut release: Vec<Vec<usize>> = vec![Vec::new(); n_chunks + 1];
-    for c in 0..n_chunks {
-        let lo = c * CHUNK;
-        let hi = ((c + 1) * CHUNK).min(n);
+    for (c, &(lo, hi)) in bounds.iter().enumerate() {
         for i in lo..hi {
+            if inline(i) {
+                continue;
+            }
             if let Some(l) = last_use[i] {
                 if l > c {
                     let s = free.pop().unwrap_or_else(|| {
@@ -239,35 +259,39 @@ fn emit_tape(name: &str, tape: &Tape, n_inputs: usize) -> (TokenStream, usize) {
                 }
             }
         }
-        // Slots whose values die in this chunk are free for later chunks.
         free.extend(release[c].drain(..));
     }
     let n_slots = n_slots.max(1);
     let reg = |i: u32| format_ident!("r{}", i);
-    let mut chunk_fns = Vec::new();
-    let mut calls = Vec::new();
-    let n_out = tape.outputs.len();
-    for c in 0..n_chunks {
-        let lo = c * CHUNK;
-        let hi = ((c + 1) * CHUNK).min(n);
-        let operand = |a: u32| -> TokenStream {
-            if chunk_of(a as usize) == c {
+    let value_of = |a: u32, c: usize| -> TokenStream {
+        match tape.ops[a as usize] {
+            Op::Input(k) => {
+                let k = k as usize;
+                quote!(x[#k])
+            }
+            Op::Const(v) => lit_f64(v),
+            _ if c < n_chunks && chunk_of[a as usize] == c => {
                 let r = reg(a);
                 quote!(#r)
-            } else {
-                let s = slot[a as usize].expect("a crossing value has a slot");
+            }
+            _ => {
+                let s = slot[a as usize].expect("a value used across chunks has a slot");
                 quote!(s[#s])
             }
-        };
+        }
+    };
+    let mut chunk_fns = Vec::new();
+    let mut calls = Vec::new();
+    for (c, &(lo, hi)) in bounds.iter().enumerate() {
+        let operand = |a: u32| value_of(a, c);
         let mut body = Vec::with_capacity(hi - lo + 8);
         for i in lo..hi {
+            if inline(i) {
+                continue;
+            }
             let r = reg(i as u32);
             let value = match tape.ops[i] {
-                Op::Input(k) => {
-                    let k = k as usize;
-                    quote!(x[#k])
-                }
-                Op::Const(v) => lit_f64(v),
+                Op::Input(_) | Op::Const(_) => unreachable!("inlined"),
                 Op::Add(a, b) => {
                     let (a, b) = (operand(a), operand(b));
                     quote!(#a + #b)
@@ -324,36 +348,38 @@ fn emit_tape(name: &str, tape: &Tape, n_inputs: usize) -> (TokenStream, usize) {
             }
         }
         let f = format_ident!("{}_c{}", name, c);
-        if c == n_chunks - 1 {
-            for (k, &o) in tape.outputs.iter().enumerate() {
-                let v = operand(o);
-                body.push(quote!(out[#k] = #v;));
+        chunk_fns.push(quote! {
+            #[inline(never)]
+            fn #f(x: &[f64; #n_inputs], s: &mut [f64; SCRATCH]) {
+                #(#body)*
             }
-            chunk_fns.push(quote! {
-                #[inline(never)]
-                fn #f(x: &[f64; #n_inputs], s: &mut [f64; SCRATCH], out: &mut [f64; #n_out]) {
-                    #(#body)*
-                }
-            });
-            calls.push(quote!(#f(x, s, out);));
-        } else {
-            chunk_fns.push(quote! {
-                #[inline(never)]
-                fn #f(x: &[f64; #n_inputs], s: &mut [f64; SCRATCH]) {
-                    #(#body)*
-                }
-            });
-            calls.push(quote!(#f(x, s);));
-        }
+        });
+        calls.push(quote!(#f(x, s);));
     }
-    let f = format_ident!("{}", name);
-    let doc = format!("Tape `{name}`: {} operations in {n_chunks} chunks.", tape.arith_ops());
-    (
+    let prefix_chunks = bounds.iter().filter(|(_, hi)| *hi <= tape.prefix_ops).count();
+    let entry = |fname: &str, chunks: &[TokenStream], outputs: &[u32]| -> TokenStream {
+        let f = format_ident!("{}", fname);
+        let n_out = outputs.len();
+        let writes = outputs.iter().enumerate().map(|(k, &o)| {
+            let v = value_of(o, n_chunks);
+            quote!(out[#k] = #v;)
+        });
+        let ops = tape.ops.len();
+        let doc = format!("`{fname}`: {} chunks of a {ops}-operation tape.", chunks.len());
         quote! {
             #[doc = #doc]
             pub fn #f(x: &[f64; #n_inputs], s: &mut [f64; SCRATCH], out: &mut [f64; #n_out]) {
-                #(#calls)*
+                #(#chunks)*
+                #(#writes)*
             }
+        }
+    };
+    let full = entry(name, &calls, &tape.outputs);
+    let prefix = prefix_name.map(|p| entry(p, &calls[..prefix_chunks], &tape.outputs[..tape.prefix_outputs]));
+    (
+        quote! {
+            #full
+            #prefix
             #(#chunk_fns)*
         },
         n_slots,

@@ -159,7 +159,7 @@ fn model_info(m: &Model, l: &Layout) -> gsim_system::ModelInfo {
     }
 }
 
-/// The two tapes of one variant.
+/// The two tapes of one variant; `rhs` is exactly the prefix of `full`.
 #[derive(Clone, Debug)]
 pub struct VariantTapes {
     /// `[q̇, u̇, holding]`.
@@ -178,8 +178,8 @@ impl Equations {
     pub fn tapes(&self, variant: usize) -> Result<VariantTapes, TapeError> {
         let v = &self.variants[variant];
         let n = self.layout.n_inputs();
-        let rhs = Tape::build(&self.arena, &v.program, v.rhs_len, &self.layout, n)?;
-        let full = Tape::build(&self.arena, &v.program, v.program.outputs.len(), &self.layout, n)?;
+        let full = Tape::build_grouped(&self.arena, &v.program, v.rhs_len, v.program.outputs.len(), &self.layout, n)?;
+        let rhs = full.prefix();
         Ok(VariantTapes { rhs, full })
     }
 }

@@ -63,6 +63,11 @@ pub struct Tape {
     pub n_inputs: usize,
     /// Operations the same outputs would take as trees (no sharing).
     pub tree_ops: f64,
+    /// The first `prefix_ops` operations compute the first `prefix_outputs`
+    /// outputs (see [`Tape::build_grouped`]).
+    pub prefix_ops: usize,
+    /// Outputs computed by the prefix.
+    pub prefix_outputs: usize,
 }
 
 /// Why a program could not be linearized.
@@ -77,6 +82,21 @@ impl Tape {
 
     /// Linearizes the first `n_outputs` outputs of `p`.
     pub fn build(ar: &Arena, p: &Program, n_outputs: usize, slots: &dyn InputSlots, n_inputs: usize) -> Result<Tape, TapeError> {
+        Self::build_grouped(ar, p, n_outputs, n_outputs, slots, n_inputs)
+    }
+
+    /// Linearizes the first `n_outputs` outputs of `p` so that the operations
+    /// of the first `n_first` outputs come first: that prefix alone is a tape
+    /// for them (the right-hand side is a prefix of the full evaluation, so
+    /// the two share their code and agree to the last bit).
+    pub fn build_grouped(
+        ar: &Arena,
+        p: &Program,
+        n_first: usize,
+        n_outputs: usize,
+        slots: &dyn InputSlots,
+        n_inputs: usize,
+    ) -> Result<Tape, TapeError> {
         let mut b = TapeBuilder {
             ar,
             p,
@@ -90,11 +110,30 @@ impl Tape {
         };
         let mut outputs = Vec::with_capacity(n_outputs);
         let mut tree_ops = 0.0;
-        for &o in &p.outputs[..n_outputs] {
+        let mut prefix_ops = 0;
+        for (i, &o) in p.outputs[..n_outputs].iter().enumerate() {
+            if i == n_first {
+                prefix_ops = b.ops.len();
+            }
             outputs.push(b.emit(o)?);
             tree_ops += b.tree_size(o);
         }
-        Ok(Tape { ops: b.ops, outputs, n_inputs, tree_ops })
+        if n_first >= n_outputs {
+            prefix_ops = b.ops.len();
+        }
+        Ok(Tape { ops: b.ops, outputs, n_inputs, tree_ops, prefix_ops, prefix_outputs: n_first.min(n_outputs) })
+    }
+
+    /// The tape of the first group of outputs alone.
+    pub fn prefix(&self) -> Tape {
+        Tape {
+            ops: self.ops[..self.prefix_ops].to_vec(),
+            outputs: self.outputs[..self.prefix_outputs].to_vec(),
+            n_inputs: self.n_inputs,
+            tree_ops: f64::NAN,
+            prefix_ops: self.prefix_ops,
+            prefix_outputs: self.prefix_outputs,
+        }
     }
 }
 
