@@ -37,6 +37,7 @@ pub fn emit_module(eq: &Equations, module: &str, source_hash: u64) -> Result<Tok
         tapes.push((format!("full_{v}"), Some(format!("rhs_{v}")), t.full));
     }
     tapes.push(("aux".to_string(), None, eq.aux_tape()?));
+    tapes.push(("kinematic".to_string(), None, eq.kinematic_tape()?));
     let mut functions = Vec::new();
     let mut scratch = 0usize;
     for (name, prefix, tape) in &tapes {
@@ -57,6 +58,7 @@ pub fn emit_module(eq: &Equations, module: &str, source_hash: u64) -> Result<Tok
         quote! { #v => #f(x, s, arr_mut::<#n>(out)), }
     });
     let aux_len = info.aux_layout().len;
+    let kin_len = info.kinematic_outputs.len();
     let info_tokens = emit_info(info);
     let typed = emit_typed(eq);
     let hash = Literal::u64_suffixed(source_hash);
@@ -122,6 +124,14 @@ pub fn emit_module(eq: &Equations, module: &str, source_hash: u64) -> Result<Tok
                     let x = arr::<N_INPUTS>(x);
                     let s = arr_mut::<SCRATCH>(&mut scratch.0);
                     aux(x, s, arr_mut::<#aux_len>(out));
+                }
+                fn kinematic(&self, x: &[f64], scratch: &mut ::gsim_system::Scratch, out: &mut [f64]) {
+                    if scratch.0.len() < SCRATCH {
+                        scratch.0.resize(SCRATCH, 0.0);
+                    }
+                    let x = arr::<N_INPUTS>(x);
+                    let s = arr_mut::<SCRATCH>(&mut scratch.0);
+                    kinematic(x, s, arr_mut::<#kin_len>(out));
                 }
                 fn backend(&self) -> &'static str {
                     "compiled"
@@ -429,6 +439,14 @@ fn emit_info(info: &gsim_system::ModelInfo) -> TokenStream {
         quote!(::gsim_system::ParameterSetInfo { name: #n.to_string(), values: vec![#(#vals),*] })
     });
     let iv = info.initial_variant;
+    let (uc, us, ui, ur, uo) = (
+        strings(&info.units.coordinates),
+        strings(&info.units.speeds),
+        strings(&info.units.inputs),
+        strings(&info.units.reactions),
+        strings(&info.units.outputs),
+    );
+    let kinematic = &info.kinematic_outputs;
     quote! {
         fn info() -> ::gsim_system::ModelInfo {
             ::gsim_system::ModelInfo {
@@ -441,6 +459,7 @@ fn emit_info(info: &gsim_system::ModelInfo) -> TokenStream {
                 input_defaults: #idef,
                 reactions: #reactions,
                 outputs: #outputs,
+                kinematic_outputs: vec![#(#kinematic),*],
                 locks: vec![#(#locks),*],
                 variants: vec![#(#variants),*],
                 initial_variant: #iv,
@@ -448,6 +467,7 @@ fn emit_info(info: &gsim_system::ModelInfo) -> TokenStream {
                 initial_u: #u0,
                 actuators: vec![#(#actuators),*],
                 parameter_sets: vec![#(#sets),*],
+                units: ::gsim_system::Units { coordinates: #uc, speeds: #us, inputs: #ui, reactions: #ur, outputs: #uo },
             }
         }
     }

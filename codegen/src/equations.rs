@@ -65,6 +65,8 @@ pub struct Equations {
     /// `[actuator velocities, lock values, actuator parameters (peak, vmax,
     /// rise, shape) per actuator]`, see [`gsim_system::AuxLayout`].
     pub aux: Program,
+    /// The kinematic outputs (see [`gsim_system::ModelInfo::kinematic_outputs`]).
+    pub kinematic: Program,
     /// What the runtime needs to know of the model.
     pub info: gsim_system::ModelInfo,
 }
@@ -109,8 +111,31 @@ pub fn derive(model: &Model) -> Result<Equations, DeriveError> {
         reactions: model.reactions.iter().map(|r| r.name.clone()).collect(),
         outputs: model.outputs.iter().map(|o| o.name.clone()).collect(),
     };
-    let info = model_info(model, &layout);
-    Ok(Equations { arena: k.ar, layout, variants, aux: Program { bindings: Vec::new(), outputs: aux }, info })
+    // Outputs computable from the state alone, in any variant.
+    let held: Vec<u32> = model.locks.iter().map(|l| l.held_by.0).collect();
+    let mut kinematic_outputs = Vec::new();
+    let mut kinematic = Vec::new();
+    for (i, &o) in outputs.iter().enumerate() {
+        let state_only = k.ar.symbols(o).iter().all(|s| match s {
+            Sym::SpeedDot(_) | Sym::Reaction(_) | Sym::InputDot(..) | Sym::Temp(_) => false,
+            Sym::Input(j) => !held.contains(j),
+            _ => true,
+        });
+        if state_only {
+            kinematic_outputs.push(i);
+            kinematic.push(o);
+        }
+    }
+    let mut info = model_info(model, &layout);
+    info.kinematic_outputs = kinematic_outputs;
+    Ok(Equations {
+        arena: k.ar,
+        layout,
+        variants,
+        aux: Program { bindings: Vec::new(), outputs: aux },
+        kinematic: Program { bindings: Vec::new(), outputs: kinematic },
+        info,
+    })
 }
 
 /// The runtime's view of a model.
@@ -127,6 +152,7 @@ fn model_info(m: &Model, l: &Layout) -> gsim_system::ModelInfo {
         input_defaults: l.inputs.iter().map(|(_, v)| *v).collect(),
         reactions: l.reactions.clone(),
         outputs: l.outputs.clone(),
+        kinematic_outputs: Vec::new(),
         locks: m
             .locks
             .iter()
@@ -156,6 +182,26 @@ fn model_info(m: &Model, l: &Layout) -> gsim_system::ModelInfo {
             .iter()
             .map(|p| ParameterSetInfo { name: p.name.clone(), values: p.values.iter().map(|(c, v)| (c.index(), *v)).collect() })
             .collect(),
+        units: Units {
+            coordinates: m.coordinates.iter().map(|c| unit(c.dims, "rad")).collect(),
+            speeds: l.speed_index.iter().map(|&i| unit(m.speeds[i as usize].dims, "rad")).collect(),
+            inputs: m.inputs.iter().map(|i| unit(i.dims, "1")).collect(),
+            reactions: m.reactions.iter().map(|r| unit(r.dims, "1")).collect(),
+            outputs: m.outputs.iter().map(|o| unit(o.dims, "1")).collect(),
+        },
+    }
+}
+
+/// A unit as text; `angle` names the dimensionless unit (radians for
+/// coordinates, so speeds of angles read `rad/s`).
+fn unit(d: model_dsl::units::Dims, angle: &str) -> String {
+    use model_dsl::units::Dims;
+    if d.is_none() {
+        angle.to_string()
+    } else if angle == "rad" && d == Dims::RATE {
+        "rad/s".to_string()
+    } else {
+        d.to_string()
     }
 }
 
@@ -169,6 +215,11 @@ pub struct VariantTapes {
 }
 
 impl Equations {
+    /// Linearizes the kinematic outputs.
+    pub fn kinematic_tape(&self) -> Result<Tape, TapeError> {
+        Tape::build(&self.arena, &self.kinematic, self.kinematic.outputs.len(), &self.layout, self.layout.n_inputs())
+    }
+
     /// Linearizes the auxiliary program.
     pub fn aux_tape(&self) -> Result<Tape, TapeError> {
         Tape::build(&self.arena, &self.aux, self.aux.outputs.len(), &self.layout, self.layout.n_inputs())

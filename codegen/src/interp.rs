@@ -53,6 +53,8 @@ pub struct Interpreter {
     pub tapes: Vec<crate::VariantTapes>,
     /// The auxiliary tape.
     pub aux: Tape,
+    /// The kinematic-outputs tape.
+    pub kinematic: Tape,
     info: gsim_system::ModelInfo,
     scratch: usize,
 }
@@ -72,13 +74,16 @@ impl Interpreter {
             tapes.push(eq.tapes(i).map_err(err)?);
         }
         let aux = eq.aux_tape().map_err(err)?;
-        let scratch = tapes.iter().map(|t| t.full.scratch_len()).chain([aux.scratch_len()]).max().unwrap_or(0);
+        let kinematic = eq.kinematic_tape().map_err(err)?;
+        let scratch =
+            tapes.iter().map(|t| t.full.scratch_len()).chain([aux.scratch_len(), kinematic.scratch_len()]).max().unwrap_or(0);
         Ok(Interpreter {
             layout: eq.layout.clone(),
             variant_names: eq.variants.iter().map(|v| v.name.clone()).collect(),
             held: eq.variants.iter().map(|v| v.held.clone()).collect(),
             tapes,
             aux,
+            kinematic,
             info: eq.info.clone(),
             scratch,
         })
@@ -120,6 +125,10 @@ impl gsim_system::System for Interpreter {
 
     fn aux(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
         self.aux.eval(x, &mut scratch.0, out);
+    }
+
+    fn kinematic(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
+        self.kinematic.eval(x, &mut scratch.0, out);
     }
 
     fn backend(&self) -> &'static str {

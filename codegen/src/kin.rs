@@ -521,6 +521,10 @@ impl<'m> Kin<'m> {
                 self.guard("potential energy")?;
                 self.potential_energy()?
             }
+            Expr::Power => {
+                self.guard("power")?;
+                self.nonconservative_power()?
+            }
             Expr::TotalMass(list) => {
                 let mut parts = Vec::new();
                 for r in list {
@@ -817,6 +821,63 @@ impl<'m> Kin<'m> {
         }
         let pe = self.ar.sum(parts);
         Ok(self.motion(pe))
+    }
+}
+
+impl Kin<'_> {
+    /// Power of the loads that are not in the potential energy: forces and
+    /// torques (action and reaction), dampers. Along a solution,
+    /// `d(KE + PE)/dt` equals it (actual motion).
+    pub fn nonconservative_power(&mut self) -> Result<ExprId, DeriveError> {
+        let m = self.m;
+        let mut parts = Vec::new();
+        for load in &m.loads {
+            match load {
+                Load::Force { point, reaction, force } => {
+                    let f = self.vector(force)?;
+                    let mut v = self.velocity(*point)?;
+                    if let Some(q) = reaction {
+                        let vq = self.velocity(*q)?;
+                        v = v.sub(&mut self.ar, &vq);
+                    }
+                    parts.push(self.frames.dot(&mut self.ar, &f, &v));
+                }
+                Load::Torque { frame, reaction, torque } => {
+                    let t = self.vector(torque)?;
+                    let mut w = self.omega_of(*frame);
+                    if let Some(r) = reaction {
+                        let wr = self.omega_of(*r);
+                        w = w.sub(&mut self.ar, &wr);
+                    }
+                    parts.push(self.frames.dot(&mut self.ar, &t, &w));
+                }
+                Load::JointSpring { frame, damping: Some(c), .. } => {
+                    let Some(Orientation { rotation: Rotation::Simple { angle, .. }, .. }) = &m.frames[frame.index()].orientation
+                    else {
+                        continue;
+                    };
+                    let a = self.scalar(angle)?;
+                    let rate = self.td.dt(&mut self.ar, a);
+                    let r2 = self.ar.powi(rate, 2);
+                    let c = self.scalar(c)?;
+                    let p = self.ar.mul(c, r2);
+                    parts.push(self.ar.neg(p));
+                }
+                Load::PointSpring { a, b, damping: Some(c), .. } => {
+                    let r = self.position(*a, *b)?;
+                    let l2 = self.frames.dot(&mut self.ar, &r, &r);
+                    let l = self.ar.sqrt(l2);
+                    let rate = self.td.dt(&mut self.ar, l);
+                    let r2 = self.ar.powi(rate, 2);
+                    let c = self.scalar(c)?;
+                    let p = self.ar.mul(c, r2);
+                    parts.push(self.ar.neg(p));
+                }
+                _ => {}
+            }
+        }
+        let p = self.ar.sum(parts);
+        Ok(self.motion(p))
     }
 }
 

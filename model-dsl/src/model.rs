@@ -541,6 +541,9 @@ pub enum Expr {
     KineticEnergy,
     /// Potential energy: gravity plus springs.
     PotentialEnergy,
+    /// Power of the non-conservative loads (forces, torques, dampers):
+    /// `d(KE + PE)/dt` equals it along a solution.
+    Power,
     /// Total mass of some bodies/particles.
     TotalMass(Vec<MassRef>),
     /// `k`-th principal moment (ascending, 0-based) of a symmetric dyadic.

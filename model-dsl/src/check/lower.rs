@@ -41,7 +41,7 @@ impl Value {
 
 const FUNCTIONS: &[&str] = &[
     "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sqrt", "exp", "log", "abs", "sign", "dot", "cross", "mag",
-    "unitvec", "dt", "ke", "pe", "mass", "cm", "inertia", "principal", "outer",
+    "unitvec", "dt", "ke", "pe", "power", "mass", "cm", "inertia", "principal", "outer",
 ];
 
 impl Checker<'_> {
@@ -728,12 +728,16 @@ impl Checker<'_> {
                     (other, _) => self.type_error(args[0].value.span, "a scalar or vector", &other),
                 }
             }
-            "ke" | "pe" => {
+            "ke" | "pe" | "power" => {
                 if !self.arity(name, args, 0..=0, "no arguments", span) {
                     return None;
                 }
-                let e = if name == "ke" { Expr::KineticEnergy } else { Expr::PotentialEnergy };
-                Some(Value::Scalar(e, Dims::TORQUE))
+                let (e, d) = match name {
+                    "ke" => (Expr::KineticEnergy, Dims::TORQUE),
+                    "pe" => (Expr::PotentialEnergy, Dims::TORQUE),
+                    _ => (Expr::Power, Dims::TORQUE.div(Dims::TIME)),
+                };
+                Some(Value::Scalar(e, d))
             }
             "mass" => {
                 let list = self.mass_list(args)?;

@@ -206,6 +206,11 @@ impl Checker<'_> {
                 Deps::set(&mut d.speed, "(kinetic energy)");
             }
             Expr::PotentialEnergy => Deps::set(&mut d.coord, "(potential energy)"),
+            Expr::Power => {
+                Deps::set(&mut d.coord, "(power)");
+                Deps::set(&mut d.speed, "(power)");
+                Deps::set(&mut d.input, "(power)");
+            }
             Expr::TotalMass(_) => {}
             Expr::Principal(x, _) => self.deps_d(x, d, depth + 1),
         }
@@ -1127,6 +1132,6 @@ fn lift_dt(d: &mut Deps, inner: Deps) {
 
 const FUNCTION_NAMES: &[&str] = &[
     "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sqrt", "exp", "log", "abs", "sign", "dot", "cross", "mag",
-    "unitvec", "dt", "ke", "pe", "mass", "cm", "inertia", "principal", "outer",
+    "unitvec", "dt", "ke", "pe", "power", "mass", "cm", "inertia", "principal", "outer",
 ];
 

@@ -82,6 +82,10 @@ pub struct ModelInfo {
     pub reactions: Vec<String>,
     /// Outputs.
     pub outputs: Vec<String>,
+    /// Indices (into `outputs`) of the kinematic outputs: those that need no
+    /// accelerations, reactions or holding torques, evaluated by
+    /// [`System::kinematic`] in this order, in any variant.
+    pub kinematic_outputs: Vec<usize>,
     /// Locks.
     pub locks: Vec<LockInfo>,
     /// Variants.
@@ -96,6 +100,24 @@ pub struct ModelInfo {
     pub actuators: Vec<ActuatorInfo>,
     /// Parameter sets.
     pub parameter_sets: Vec<ParameterSetInfo>,
+    /// Units (SI, as text) of the coordinates, speeds, inputs, reactions and
+    /// outputs, in that order of lists.
+    pub units: Units,
+}
+
+/// Units of a model's quantities, as text (`rad`, `m/s`, `N*m`, `1`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Units {
+    /// Per coordinate.
+    pub coordinates: Vec<String>,
+    /// Per speed.
+    pub speeds: Vec<String>,
+    /// Per input.
+    pub inputs: Vec<String>,
+    /// Per reaction.
+    pub reactions: Vec<String>,
+    /// Per output.
+    pub outputs: Vec<String>,
 }
 
 /// Where the auxiliary values are.
@@ -154,6 +176,12 @@ impl ModelInfo {
         self.outputs.iter().position(|v| v == name)
     }
 
+    /// Position of output `name` among the kinematic outputs.
+    pub fn kinematic_output(&self, name: &str) -> Option<usize> {
+        let i = self.output(name)?;
+        self.kinematic_outputs.iter().position(|&k| k == i)
+    }
+
     /// Index of a constant by name.
     pub fn constant(&self, name: &str) -> Option<usize> {
         self.constants.iter().position(|v| v == name)
@@ -195,6 +223,10 @@ pub trait System: Send + Sync {
     /// Actuator velocities, lock values and actuator parameters at `x`
     /// (length [`ModelInfo::aux_layout`]`.len`).
     fn aux(&self, x: &[f64], scratch: &mut Scratch, out: &mut [f64]);
+
+    /// The kinematic outputs ([`ModelInfo::kinematic_outputs`]) at `x`, a
+    /// cheap evaluation for events and metrics.
+    fn kinematic(&self, x: &[f64], scratch: &mut Scratch, out: &mut [f64]);
 
     /// Which back end this is ("compiled" or "interpreted"), for reports.
     fn backend(&self) -> &'static str;
