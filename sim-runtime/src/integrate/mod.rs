@@ -44,6 +44,7 @@ mod dopri5;
 mod events;
 mod hermite;
 mod integrator;
+mod iteration;
 mod kutta_merson;
 mod lu;
 mod ros34pw2;

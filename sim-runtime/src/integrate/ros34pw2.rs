@@ -15,7 +15,7 @@
 
 use super::hermite::hermite;
 use super::integrator::Integrator;
-use super::lu::DenseLu;
+use super::iteration::IterationMatrix;
 use super::system::{
     IntegrationError, OdeSystem, Quantity, Stats, UROUND, check_dims, check_state, error_norm,
     eval_rhs, first_non_finite, hinit,
@@ -64,6 +64,9 @@ pub(crate) const BHAT: [f64; S] = [
     2.1793326075422950e-1,
 ];
 
+/// A rejected step whose error norm exceeds this forces a fresh Jacobian.
+const REFRESH_ERROR: f64 = 4.0;
+
 /// After this many consecutive attempts rejected for non-finite values the
 /// [`IntegrationError::NonFinite`] is returned.
 const MAX_NONFINITE_RETRIES: usize = 10;
@@ -97,6 +100,13 @@ pub struct Ros34Pw2Options {
     /// Include the `∂f/∂t` term for non-autonomous systems, formed by a
     /// forward difference together with each Jacobian (default `true`).
     pub time_derivative: bool,
+    /// On a restart ([`Integrator::start`]) keep the Jacobian and the step
+    /// size of the previous integration instead of forming a new Jacobian and
+    /// estimating a first step (default `false`). Meant for a simulation
+    /// restarted at events with the same dimension, where the stiff part
+    /// changes little: as a W-method ROS34PW2 keeps its order with any
+    /// matrix, and a rejected step still forces a fresh Jacobian.
+    pub warm_restart: bool,
 }
 
 impl Default for Ros34Pw2Options {
@@ -113,6 +123,7 @@ impl Default for Ros34Pw2Options {
             facmax: 6.0,
             predictive: true,
             time_derivative: true,
+            warm_restart: false,
         }
     }
 }
@@ -299,7 +310,7 @@ pub struct Ros34Pw2 {
     u: Vec<f64>,
     jac: Vec<f64>,
     ft: Vec<f64>,
-    lu: DenseLu,
+    w: IterationMatrix,
     stats: Stats,
 }
 
@@ -348,7 +359,7 @@ impl Ros34Pw2 {
             u: v(S * n),
             jac: v(n * n),
             ft: v(n),
-            lu: DenseLu::new(n),
+            w: IterationMatrix::new(n),
             stats: Stats::default(),
         }
     }
@@ -420,6 +431,7 @@ impl Ros34Pw2 {
         } else {
             self.ft.fill(0.0);
         }
+        self.w.set_jacobian(&self.jac);
         self.jac_valid = true;
         self.jac_age = 0;
         self.jac_current = true;
@@ -438,17 +450,8 @@ impl Ros34Pw2 {
         let t = self.t;
         let tab = &self.tab;
         let diag = 1.0 / (h * GAMMA);
-        {
-            let m = self.lu.matrix_mut();
-            for (mij, jij) in m.iter_mut().zip(&self.jac) {
-                *mij = -*jij;
-            }
-            for i in 0..n {
-                m[i * n + i] += diag;
-            }
-        }
         self.stats.lu_decompositions += 1;
-        if self.lu.factor().is_err() {
+        if self.w.factor(diag, &self.jac).is_err() {
             return Ok(Attempt::Singular);
         }
         for i in 0..S {
@@ -489,7 +492,7 @@ impl Ros34Pw2 {
                     *x += g * ft;
                 }
             }
-            self.lu.solve(ui);
+            self.w.solve(ui);
         }
         self.ynew.copy_from_slice(&self.y);
         self.errv.fill(0.0);
@@ -600,8 +603,12 @@ impl Integrator for Ros34Pw2 {
         self.erracc = 0.0;
         self.nonfinite_streak = 0;
         self.pending_nonfinite = None;
-        self.jac_valid = false;
-        self.jac_age = 0;
+        let warm = self.opts.warm_restart && self.jac_valid && self.h.is_finite() && self.h != 0.0;
+        let h_warm = self.h.abs();
+        if !warm {
+            self.jac_valid = false;
+            self.jac_age = 0;
+        }
         self.jac_current = false;
         self.jac_refresh = false;
         if t_end == t0 {
@@ -611,6 +618,7 @@ impl Integrator for Ros34Pw2 {
         eval_rhs(sys, t0, y0, &mut self.f0, &mut self.stats)?;
         self.f_prev.copy_from_slice(&self.f0);
         self.h = match self.opts.initial_step {
+            _ if warm => h_warm.min(self.hmax).copysign(self.posneg),
             Some(h0) if h0 != 0.0 => h0.abs().min(self.hmax).copysign(self.posneg),
             _ => hinit(
                 sys,
@@ -709,8 +717,11 @@ impl Integrator for Ros34Pw2 {
                 return Ok(());
             }
             self.stats.rejected += 1;
+            // A first rejection by a small margin is the step-size
+            // controller's doing, not the matrix's: only a second one in a
+            // row, or a large error, asks for a fresh Jacobian.
+            self.jac_refresh = self.reject || err > REFRESH_ERROR;
             self.reject = true;
-            self.jac_refresh = true;
             self.h = hnew;
         }
     }
