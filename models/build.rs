@@ -5,6 +5,7 @@
 /// with the `bundled!` list in src/lib.rs.
 const BUNDLED: &[&str] = &[
     "golfer6.gmodel",
+    "golfer6-rigid.gmodel",
     "club4.gmodel",
     "shaftspecs.gmodel",
     "teaching/pendulum.gmodel",
@@ -17,6 +18,7 @@ const BUNDLED: &[&str] = &[
 ];
 
 fn main() {
+    println!("cargo::rerun-if-changed=golfer6.swing.json");
     let dir = std::path::PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("set by cargo"));
     let out = std::path::PathBuf::from(std::env::var("OUT_DIR").expect("set by cargo"));
     for rel in BUNDLED {

@@ -168,3 +168,30 @@ impl sim_runtime::integrate::OdeSystem for Ode<'_> {
         Ok(())
     }
 }
+
+/// The compiled reference model with the scenario's constants for one golfer
+/// and club.
+pub struct Golfer6 {
+    /// `models/golfer6.swing.json`.
+    pub scenario: sim_runtime::scenario::Scenario,
+    /// The compiled model the club is simulated with.
+    pub system: &'static dyn gsim_system::System,
+    /// Constants of the golfer and club.
+    pub constants: Vec<f64>,
+}
+
+impl Golfer6 {
+    /// A swing of this golfer and club.
+    pub fn swing(&self) -> sim_runtime::swing::Swing<'_> {
+        sim_runtime::swing::Swing::new(self.system, &self.scenario, self.constants.clone()).expect("the scenario fits the model")
+    }
+}
+
+/// The reference scenario for `golfer` and `club`.
+pub fn golfer6(golfer: &str, club: &str) -> Golfer6 {
+    let scenario: sim_runtime::scenario::Scenario = serde_json::from_str(models::GOLFER6_SWING).expect("valid scenario");
+    let file = scenario.model_file(club).expect("known club").to_string();
+    let system = models::find(Path::new(&file)).expect("bundled").system;
+    let constants = scenario.constants(system.info(), golfer, club).expect("known golfer and club");
+    Golfer6 { scenario, system, constants }
+}

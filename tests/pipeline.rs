@@ -161,6 +161,10 @@ fn club4_and_golfer6_share_their_club() {
         }
     }
     assert!(shared >= 30, "only {shared} shared constants");
-    let names = |m: &model_dsl::Model| m.parameter_sets.iter().map(|p| (p.name.clone(), p.values.len())).collect::<Vec<_>>();
-    assert_eq!(names(&g), names(&c));
+    // golfer6 also has its golfers' parameter sets; the clubs must match.
+    let clubs = |m: &model_dsl::Model| {
+        m.parameter_sets.iter().filter(|p| p.name.starts_with("club.")).map(|p| (p.name.clone(), p.values.len())).collect::<Vec<_>>()
+    };
+    assert_eq!(clubs(&g), clubs(&c));
+    assert_eq!(clubs(&c).len(), c.parameter_sets.len(), "club4 declares only clubs");
 }

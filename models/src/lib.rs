@@ -20,6 +20,7 @@ macro_rules! bundled {
 
 bundled! {
     golfer6 => "golfer6.gmodel",
+    golfer6_rigid => "golfer6-rigid.gmodel",
     club4 => "club4.gmodel",
     shaftspecs => "shaftspecs.gmodel",
     pendulum => "teaching/pendulum.gmodel",
@@ -30,6 +31,10 @@ bundled! {
     golfer_arm => "scaling/golfer-arm.gmodel",
     hostile_names => "tests/hostile-names.gmodel",
 }
+
+/// The swing scenario of the reference model (`models/golfer6.swing.json`):
+/// golfers, clubs, impact, release rules, penalties, shipped controls.
+pub const GOLFER6_SWING: &str = include_str!("../golfer6.swing.json");
 
 /// A compiled model and the text it was compiled from.
 pub struct Bundled {

@@ -3,4 +3,12 @@
 //! optimisers, for any model that implements the `System` trait.
 
 pub mod integrate;
+pub mod metrics;
+pub mod muscle;
+pub mod objective;
 pub mod optimize;
+pub mod report;
+pub mod scenario;
+pub mod swing;
+
+pub use gsim_system as system;

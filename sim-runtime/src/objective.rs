@@ -1,0 +1,108 @@
+//! The objective of a swing: horizontal clubhead speed at impact minus
+//! penalties (thesis §2.2.1), with the penalties read from the scenario.
+//!
+//! Each penalty is `weight · violation`, the violation being how far a value
+//! lies outside its allowed band `[low, high]`: an output at impact, or the
+//! worst excursion over the swing of a combination of coordinates (the arm's
+//! angle relative to the torso, for "the arm passing through the torso"). No
+//! impact before `t_max` scores its weight and a clubhead speed of zero. A
+//! swing that fails to integrate scores as the worst (`None`).
+
+use crate::muscle::Window;
+use crate::scenario::{Penalty, PenaltyKind, Scenario, ScenarioError};
+use crate::swing::{SimError, Swing, SwingOptions, SwingResult};
+
+/// One evaluated swing.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Evaluation {
+    /// Horizontal clubhead speed at impact (0 without impact).
+    pub speed: f64,
+    /// Sum of the penalties.
+    pub penalty: f64,
+    /// `speed - penalty`.
+    pub objective: f64,
+    /// Each penalty's contribution, in scenario order.
+    pub parts: Vec<f64>,
+    /// The simulation.
+    pub result: SwingResult,
+}
+
+enum Resolved {
+    Impact(usize),
+    Range(usize),
+    NoImpact,
+}
+
+/// A swing with its penalties resolved against the model.
+pub struct Objective<'a> {
+    swing: Swing<'a>,
+    penalties: Vec<(Penalty, Resolved)>,
+    speed: usize,
+}
+
+impl<'a> Objective<'a> {
+    /// Resolves the scenario's penalties for a prepared swing.
+    pub fn new(mut swing: Swing<'a>, scenario: &Scenario) -> Result<Objective<'a>, ScenarioError> {
+        let info = swing.info().clone();
+        let unknown = |what: &'static str, name: &str| ScenarioError::Unknown { model: info.name.clone(), what, name: name.to_string() };
+        let mut penalties = Vec::new();
+        for p in &scenario.penalties {
+            let r = match &p.kind {
+                PenaltyKind::Impact { output } => {
+                    Resolved::Impact(info.kinematic_output(output).ok_or_else(|| unknown("kinematic output", output))?)
+                }
+                PenaltyKind::Range { combination } => {
+                    let mut comb = Vec::new();
+                    for (c, k) in combination {
+                        let i = info.coordinates.iter().position(|q| q == c).ok_or_else(|| unknown("coordinate", c))?;
+                        comb.push((i, *k));
+                    }
+                    swing.watch(comb);
+                    Resolved::Range(swing_ranges(&swing) - 1)
+                }
+                PenaltyKind::NoImpact => Resolved::NoImpact,
+            };
+            penalties.push((p.clone(), r));
+        }
+        let speed = info.kinematic_output(&scenario.metrics.speed).ok_or_else(|| unknown("kinematic output", &scenario.metrics.speed))?;
+        Ok(Objective { swing, penalties, speed })
+    }
+
+    /// The prepared swing.
+    pub fn swing(&self) -> &Swing<'a> {
+        &self.swing
+    }
+
+    /// Activation windows of a control vector.
+    pub fn windows(&self, controls: &[f64]) -> Result<Vec<Window>, SimError> {
+        self.swing.windows(controls)
+    }
+
+    /// Simulates and scores one control vector.
+    pub fn evaluate(&self, controls: &[f64], options: &SwingOptions) -> Result<Evaluation, SimError> {
+        let result = self.swing.run(controls, options)?;
+        let speed = result.impact.as_ref().map_or(0.0, |i| i.kinematic[self.speed]);
+        let band = |p: &Penalty, lo: f64, hi: f64| (p.low - lo).max(0.0) + (hi - p.high).max(0.0);
+        let parts: Vec<f64> = self
+            .penalties
+            .iter()
+            .map(|(p, r)| match r {
+                Resolved::Impact(k) => result.impact.as_ref().map_or(0.0, |i| p.weight * band(p, i.kinematic[*k], i.kinematic[*k])),
+                Resolved::Range(k) => p.weight * band(p, result.ranges[*k].0, result.ranges[*k].1),
+                Resolved::NoImpact => {
+                    if result.impact.is_none() {
+                        p.weight
+                    } else {
+                        0.0
+                    }
+                }
+            })
+            .collect();
+        let penalty: f64 = parts.iter().sum();
+        Ok(Evaluation { speed, penalty, objective: speed - penalty, parts, result })
+    }
+}
+
+fn swing_ranges(s: &Swing<'_>) -> usize {
+    s.watched()
+}

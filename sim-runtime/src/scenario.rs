@@ -1,0 +1,334 @@
+//! A swing scenario: everything golf-specific about simulating a model, as
+//! data (a JSON file next to the model, e.g. `models/golfer6.swing.json`), so
+//! that a new model needs no Rust.
+//!
+//! It names the golfers and clubs (parameter sets, and for the rigid club a
+//! model of its own), the impact event (an output crossing zero going up),
+//! the lock-release rules of the thesis's MUSCLE subroutine, the outputs the
+//! swing metrics read, the penalties of the objective and the shipped
+//! controls.
+
+use crate::muscle::Eccentric;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// How a held lock may be released (see `swing.rs`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReleaseRule {
+    /// Before the actuator's onset: `never` release (the shoulder: MUSCLE's
+    /// `TAB3M = -1e9` sentinel), or compare with a zero torque (the wrist:
+    /// `TBC3M = 0`).
+    #[serde(default)]
+    pub before_onset: BeforeOnset,
+    /// No release before this time (the wrist: `T .GT. .1`).
+    #[serde(default)]
+    pub not_before: f64,
+}
+
+/// What a lock's actuator offers before its onset.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BeforeOnset {
+    /// Nothing: the lock holds until the actuator is on.
+    #[default]
+    Never,
+    /// A zero torque, compared with the holding torque like any other.
+    Zero,
+}
+
+/// A club: a parameter set, and possibly a model of its own (the rigid club).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Club {
+    /// Parameter set of the model (e.g. `club.flexible`).
+    pub parameters: String,
+    /// Model file to use instead of the scenario's (relative to the scenario).
+    #[serde(default)]
+    pub model: Option<String>,
+}
+
+/// Output names the swing metrics read.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MetricOutputs {
+    /// Horizontal clubhead speed along the target line.
+    pub speed: String,
+    /// Lead (+) / lag (-) deflection.
+    pub lead: String,
+    /// Toe-up (+) / toe-down (-) deflection.
+    pub droop: String,
+    /// Rate of lead deflection.
+    pub kick: String,
+    /// Face elevation (loft side) and deviation (close side) against the target.
+    pub elev: String,
+    /// See `elev`.
+    pub dev: String,
+    /// Coordinates of the shaft joints (zeroed for the "straight shaft" pose).
+    pub shaft_coordinates: Vec<String>,
+    /// Clubhead-to-ball distance across the target line.
+    pub miss: String,
+    /// Grip force on the club in the grip frame: along the shaft (outward), then across.
+    pub grip_force: [String; 3],
+    /// Grip torque on the club about the two axes across the shaft.
+    pub grip_torque: [String; 2],
+    /// Positions (x, y, z outputs) of the points of the stick figure, proximal to distal.
+    pub stick_points: Vec<[String; 3]>,
+    /// Grip and shaft-tip points (indices into `stick_points`) and the
+    /// clubhead velocity outputs, for the swing plane.
+    pub plane_grip: usize,
+    /// See `plane_grip`.
+    pub plane_tip: usize,
+    /// See `plane_grip`.
+    pub head_velocity: [String; 3],
+    /// "Up" in N (against gravity).
+    pub up: [f64; 3],
+    /// Energy outputs and the power of the non-conservative loads.
+    pub energy: [String; 3],
+}
+
+/// A penalty of the objective (issue 6 designs the set).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Penalty {
+    /// Its name in reports (SWING JSON `penalties`).
+    pub name: String,
+    /// What is penalised.
+    pub kind: PenaltyKind,
+    /// Weight (objective units per unit of violation).
+    pub weight: f64,
+    /// Allowed band: no penalty inside `[low, high]`.
+    #[serde(default = "neg_inf")]
+    pub low: f64,
+    /// See `low`.
+    #[serde(default = "pos_inf")]
+    pub high: f64,
+}
+
+fn neg_inf() -> f64 {
+    f64::NEG_INFINITY
+}
+
+fn pos_inf() -> f64 {
+    f64::INFINITY
+}
+
+/// Kinds of penalty.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "on")]
+pub enum PenaltyKind {
+    /// A kinematic output at impact.
+    Impact {
+        /// Output name.
+        output: String,
+    },
+    /// An expression of coordinates over the whole swing, `Σ cᵢ qᵢ` (e.g. the
+    /// arm's angle relative to the torso): the worst excursion counts.
+    Range {
+        /// `(coordinate, coefficient)`.
+        combination: Vec<(String, f64)>,
+    },
+    /// No impact before `t_max`.
+    NoImpact,
+}
+
+/// The calibration of the golfers (issue 6): one constant per golfer chosen
+/// so that the optimised clubhead speed with one club hits a target.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Calibration {
+    /// The club the targets are for.
+    pub club: String,
+    /// The constant that scales the golfer (golfer6: `STRENGTH`).
+    pub constant: String,
+    /// Golfer → target clubhead speed (m/s).
+    pub targets: BTreeMap<String, f64>,
+    /// Accepted distance from the target (m/s).
+    pub tolerance: f64,
+}
+
+/// The whole scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Model file, relative to the scenario file.
+    pub model: String,
+    /// Golfer name → parameter set.
+    pub golfers: BTreeMap<String, String>,
+    /// Club name → club.
+    pub clubs: BTreeMap<String, Club>,
+    /// Default golfer and club.
+    pub default_golfer: String,
+    /// See `default_golfer`.
+    pub default_club: String,
+    /// Latest time of impact (s).
+    pub t_max: f64,
+    /// Output whose upward zero crossing is impact.
+    pub impact: String,
+    /// Lock name → release rule; locks not listed are never released.
+    pub release: BTreeMap<String, ReleaseRule>,
+    /// Actuators whose onset releases every lock (MUSCLE's `SW = 1` on the
+    /// arm-rotation torque).
+    #[serde(default)]
+    pub release_all_at_onset: Vec<String>,
+    /// Reading of the force–velocity relation when lengthening.
+    #[serde(default)]
+    pub eccentric: Eccentric,
+    /// Outputs the metrics read.
+    pub metrics: MetricOutputs,
+    /// Search bounds of the controls (s): `onset` and `duration` for every
+    /// actuator, or a control's own name (`"WRIST.onset"`) to override.
+    #[serde(default)]
+    pub bounds: BTreeMap<String, [f64; 2]>,
+    /// Penalties of the objective.
+    #[serde(default)]
+    pub penalties: Vec<Penalty>,
+    /// How `gsim calibrate` sets the golfers' strength.
+    #[serde(default)]
+    pub calibration: Option<Calibration>,
+    /// Shipped controls: `"golfer/club"` → control name → value (s).
+    #[serde(default)]
+    pub controls: BTreeMap<String, BTreeMap<String, f64>>,
+}
+
+/// A scenario problem, with the file it came from.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file is not a valid scenario.
+    #[error("{path}: not a valid scenario: {message}")]
+    Format {
+        /// The file.
+        path: String,
+        /// Why.
+        message: String,
+    },
+    /// A golfer or club the scenario does not define.
+    #[error("unknown {what} `{name}` (choose {choices})")]
+    Choice {
+        /// `golfer` or `club`.
+        what: &'static str,
+        /// The name asked for.
+        name: String,
+        /// The names defined.
+        choices: String,
+    },
+    /// A name in the scenario does not exist in the model.
+    #[error("scenario for `{model}`: unknown {what} `{name}`")]
+    Unknown {
+        /// The model.
+        model: String,
+        /// What kind of name.
+        what: &'static str,
+        /// The name.
+        name: String,
+    },
+}
+
+impl Scenario {
+    /// Reads a scenario file.
+    pub fn read(path: &std::path::Path) -> Result<Scenario, ScenarioError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io { path: p.clone(), source })?;
+        serde_json::from_str(&text).map_err(|e| ScenarioError::Format { path: p, message: e.to_string() })
+    }
+
+    /// The model file a club is simulated with (relative to the scenario).
+    pub fn model_file(&self, club: &str) -> Result<&str, ScenarioError> {
+        let c = self.club(club)?;
+        Ok(c.model.as_deref().unwrap_or(&self.model))
+    }
+
+    /// The constant vector of `info` for a golfer and a club: the model's
+    /// defaults overridden by the golfer's, then the club's, parameter set.
+    pub fn constants(&self, info: &gsim_system::ModelInfo, golfer: &str, club: &str) -> Result<Vec<f64>, ScenarioError> {
+        let golfer_set = self.golfers.get(golfer).ok_or_else(|| ScenarioError::Choice {
+            what: "golfer",
+            name: golfer.to_string(),
+            choices: self.golfers.keys().cloned().collect::<Vec<_>>().join(", "),
+        })?;
+        let club_set = &self.club(club)?.parameters;
+        let mut constants = info.constant_defaults.clone();
+        for set in [golfer_set, club_set] {
+            let p = info.parameter_sets.iter().find(|p| &p.name == set).ok_or_else(|| ScenarioError::Unknown {
+                model: info.name.clone(),
+                what: "parameter set",
+                name: set.clone(),
+            })?;
+            for &(c, v) in &p.values {
+                constants[c] = v;
+            }
+        }
+        Ok(constants)
+    }
+
+    fn club(&self, club: &str) -> Result<&Club, ScenarioError> {
+        self.clubs.get(club).ok_or_else(|| ScenarioError::Choice {
+            what: "club",
+            name: club.to_string(),
+            choices: self.clubs.keys().cloned().collect::<Vec<_>>().join(", "),
+        })
+    }
+
+    /// The shipped controls of a golfer and club, if any.
+    pub fn shipped_controls(&self, golfer: &str, club: &str) -> Option<&BTreeMap<String, f64>> {
+        self.controls.get(&format!("{golfer}/{club}"))
+    }
+}
+
+/// Names of a model's controls, in the order of a control vector: for each
+/// actuator its onset, then its duration if it has one.
+pub fn control_names(info: &gsim_system::ModelInfo) -> Vec<String> {
+    let mut v = Vec::new();
+    for a in &info.actuators {
+        v.push(format!("{}.onset", a.name));
+        if a.has_duration {
+            v.push(format!("{}.duration", a.name));
+        }
+    }
+    v
+}
+
+/// Lower and upper search bounds of each control (see
+/// [`Scenario::bounds`]); without an entry, `[0, t_max]`.
+pub fn control_bounds(info: &gsim_system::ModelInfo, scenario: &Scenario) -> Result<(Vec<f64>, Vec<f64>), ScenarioError> {
+    let names = control_names(info);
+    for k in scenario.bounds.keys() {
+        if k != "onset" && k != "duration" && !names.contains(k) {
+            return Err(ScenarioError::Unknown { model: info.name.clone(), what: "control (in bounds)", name: k.clone() });
+        }
+    }
+    let mut lo = Vec::new();
+    let mut hi = Vec::new();
+    for n in &names {
+        let kind = if n.ends_with(".duration") { "duration" } else { "onset" };
+        let [l, h] = scenario.bounds.get(n).or_else(|| scenario.bounds.get(kind)).copied().unwrap_or([0.0, scenario.t_max]);
+        if !(l.is_finite() && h.is_finite() && l < h) {
+            return Err(ScenarioError::Format { path: "scenario".into(), message: format!("bounds of `{n}` must be finite with lower < upper, not [{l}, {h}]") });
+        }
+        lo.push(l);
+        hi.push(h);
+    }
+    Ok((lo, hi))
+}
+
+/// A control vector from named values; every control must be given.
+pub fn control_vector(info: &gsim_system::ModelInfo, named: &BTreeMap<String, f64>) -> Result<Vec<f64>, String> {
+    let names = control_names(info);
+    for k in named.keys() {
+        if !names.contains(k) {
+            return Err(format!("unknown control `{k}` (the controls are {})", names.join(", ")));
+        }
+    }
+    names
+        .iter()
+        .map(|n| named.get(n).copied().ok_or_else(|| format!("missing control `{n}`")))
+        .collect()
+}

@@ -1,0 +1,727 @@
+//! One downswing of any model: muscles drive their inputs, locks are released
+//! when their muscles can take over, the variant follows the locks still held,
+//! and the swing ends at impact.
+//!
+//! **The switching rule** (MUSCLE's `SW` logic, generalised). The swing starts
+//! in the model's initial variant (golfer6: EQNS5, shoulder and wrist locked).
+//! While a lock is held, its input (a joint torque) is an unknown solved so
+//! that the lock holds: the *holding torque* `τ`. Its actuator offers the
+//! torque `T` it could apply at this time and joint velocity. The lock is
+//! released when the actuator can supply the holding torque,
+//! `direction · (T - τ) ≥ 0` (shoulder: `TAB3M ≥ TAB3`; wrist: `TBC3M > TBC3`;
+//! arm rotation, pushing negative: `TAB1M < TAB1`), subject to its rule in the
+//! scenario: not before a time (the wrist: `t > 0.1`), and either never before
+//! its actuator's onset (the shoulder's `-1e9` sentinel) or comparing with a
+//! zero torque (the wrist's `TBC3M = 0`). Actuators listed in
+//! `release_all_at_onset` release every lock at their onset (MUSCLE: the
+//! arm-rotation torque switches `SW` to 1). Released locks stay released; the
+//! variant is the one declared with exactly the locks still held or, if there
+//! is none, the largest declared with only some of them, whose other locks
+//! are released with it (MUSCLE: the wrist's release from EQNS5 goes to
+//! EQNS1, freeing the shoulder). At a release located as an event the muscle
+//! torque equals the holding torque, so the motion is continuous; locks
+//! released with it, or all at once, may see their torque jump, as in the
+//! thesis.
+//!
+//! **Events, located on dense output:** impact (the scenario's output crossing
+//! zero going up; golfer6: the clubhead reaching the ball's plane across the
+//! target line), lock releases (located exactly, where MUSCLE compared with
+//! the holding torque of the previous evaluation). Actuator onsets and stops,
+//! release times and `t_max` are breakpoints where the integration restarts,
+//! so no derivative is discontinuous inside a step.
+
+use crate::integrate::{
+    Direction, DormandPrince54, DormandPrinceOptions, Event, Integrator, IntegrationError, KuttaMerson, OdeSystem,
+    RhsError, Ros34Pw2, Ros34Pw2Options, StopReason,
+};
+use crate::muscle::{Eccentric, Muscle, Window};
+use crate::scenario::{BeforeOnset, ReleaseRule, Scenario, ScenarioError, control_names};
+use gsim_system::{ModelInfo, Scratch, System};
+
+/// Integration method and tolerances.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Method {
+    /// Rosenbrock-W ROS34PW2: steps limited by accuracy, not by the stiff
+    /// shaft dampers (default).
+    Rosenbrock {
+        /// Relative tolerance.
+        rtol: f64,
+        /// Absolute tolerance.
+        atol: f64,
+    },
+    /// Dormand–Prince 5(4).
+    DormandPrince {
+        /// Relative tolerance.
+        rtol: f64,
+        /// Absolute tolerance.
+        atol: f64,
+    },
+    /// The thesis's Kutta–Merson (Appendix E).
+    KuttaMerson {
+        /// Print interval and largest step `INTEGSTP` (s).
+        integstp: f64,
+        /// `ABSERR`.
+        abserr: f64,
+        /// `RELERR`.
+        relerr: f64,
+    },
+}
+
+impl Method {
+    /// The default: ROS34PW2 at a tolerance that gives the clubhead speed to
+    /// better than 1e-3 m/s (see the issue-5 note and `tests/swing.rs`).
+    pub const DEFAULT: Method = Method::Rosenbrock { rtol: 1e-4, atol: 1e-6 };
+
+    /// The thesis's INPUT line: `INTEGSTP = 0.001`, `ABSERR = 1e-5`, `RELERR = 1e-4`.
+    pub const THESIS: Method = Method::KuttaMerson { integstp: 0.001, abserr: 1e-5, relerr: 1e-4 };
+
+    /// A tight-tolerance reference.
+    pub const REFERENCE: Method = Method::DormandPrince { rtol: 1e-12, atol: 1e-12 };
+}
+
+impl Default for Method {
+    fn default() -> Self {
+        Method::DEFAULT
+    }
+}
+
+/// Options of one simulation.
+#[derive(Clone, Debug, Default)]
+pub struct SwingOptions {
+    /// Integrator.
+    pub method: Method,
+    /// Keep every accepted step (for reports and plots).
+    pub record: bool,
+}
+
+/// One accepted step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sample {
+    /// Time.
+    pub t: f64,
+    /// `[q, u]`.
+    pub y: Vec<f64>,
+    /// Variant in force.
+    pub variant: usize,
+}
+
+/// The state at impact.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Impact {
+    /// Time of impact.
+    pub t: f64,
+    /// `[q, u]` at impact.
+    pub y: Vec<f64>,
+    /// Variant at impact.
+    pub variant: usize,
+    /// Kinematic outputs at impact.
+    pub kinematic: Vec<f64>,
+}
+
+/// What a simulation produced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SwingResult {
+    /// The impact, if the clubhead reached the ball before `t_max`.
+    pub impact: Option<Impact>,
+    /// Time the simulation stopped.
+    pub t_end: f64,
+    /// `(time, variant)` of every variant entered, the first at t = 0.
+    pub phases: Vec<(f64, usize)>,
+    /// Every accepted step, when recorded.
+    pub trajectory: Vec<Sample>,
+    /// Accepted steps.
+    pub steps: usize,
+    /// Right-hand-side evaluations.
+    pub rhs_evals: usize,
+    /// Per watched range (see [`Swing::watch`]): smallest and largest value over the swing.
+    pub ranges: Vec<(f64, f64)>,
+}
+
+/// Why a swing could not be simulated.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The integrator failed (step-size underflow, non-finite state...).
+    #[error("integration failed at t = {t:.6} s: {message}")]
+    Integration {
+        /// When.
+        t: f64,
+        /// What happened, naming the variable.
+        message: String,
+    },
+    /// No declared variant fits the locks still held.
+    #[error("at t = {t:.6} s the locks held are {{{locks}}}: the model declares no variant with exactly those locks, nor a single largest variant with only some of them")]
+    NoVariant {
+        /// When.
+        t: f64,
+        /// The locks.
+        locks: String,
+    },
+    /// Bad controls.
+    #[error("{0}")]
+    Controls(String),
+}
+
+/// A model prepared for swings with fixed constants (one golfer and club).
+pub struct Swing<'a> {
+    system: &'a dyn System,
+    info: &'a ModelInfo,
+    constants: Vec<f64>,
+    muscles: Vec<Muscle>,
+    lock_actuator: Vec<Option<usize>>,
+    release: Vec<Option<ReleaseRule>>,
+    release_all: Vec<usize>,
+    eccentric: Eccentric,
+    impact: usize,
+    t_max: f64,
+    ranges: Vec<Vec<(usize, f64)>>,
+}
+
+impl<'a> Swing<'a> {
+    /// Prepares `system` with the constant vector `constants` for the
+    /// scenario's rules.
+    pub fn new(system: &'a dyn System, scenario: &Scenario, constants: Vec<f64>) -> Result<Swing<'a>, ScenarioError> {
+        let info = system.info();
+        let unknown = |what: &'static str, name: &str| ScenarioError::Unknown { model: info.name.clone(), what, name: name.to_string() };
+        // Actuator parameters at these constants.
+        let mut x = vec![0.0; info.n_inputs()];
+        let c0 = info.constants_offset();
+        x[c0..c0 + constants.len()].copy_from_slice(&constants);
+        let layout = info.aux_layout();
+        let mut aux = vec![0.0; layout.len];
+        system.aux(&x, &mut Scratch::for_system(system), &mut aux);
+        let muscles = info
+            .actuators
+            .iter()
+            .enumerate()
+            .map(|(i, a)| {
+                let p = &aux[layout.actuator_params + 4 * i..layout.actuator_params + 4 * i + 4];
+                Muscle { peak: p[0], vmax: p[1], rise: p[2], shape: p[3], direction: a.direction, cutoff: a.cutoff }
+            })
+            .collect();
+        let lock_actuator = info.locks.iter().map(|l| info.actuators.iter().position(|a| a.input == l.held_by)).collect();
+        let mut release = vec![None; info.locks.len()];
+        for (name, rule) in &scenario.release {
+            let i = info.locks.iter().position(|l| &l.name == name).ok_or_else(|| unknown("lock", name))?;
+            release[i] = Some(rule.clone());
+        }
+        let release_all = scenario
+            .release_all_at_onset
+            .iter()
+            .map(|n| info.actuators.iter().position(|a| &a.name == n).ok_or_else(|| unknown("actuator", n)))
+            .collect::<Result<_, _>>()?;
+        let impact = info.kinematic_output(&scenario.impact).ok_or_else(|| unknown("kinematic output", &scenario.impact))?;
+        Ok(Swing {
+            system,
+            info,
+            constants,
+            muscles,
+            lock_actuator,
+            release,
+            release_all,
+            eccentric: scenario.eccentric,
+            impact,
+            t_max: scenario.t_max,
+            ranges: Vec::new(),
+        })
+    }
+
+    /// The model.
+    pub fn info(&self) -> &ModelInfo {
+        self.info
+    }
+
+    /// The equations.
+    pub fn system(&self) -> &dyn System {
+        self.system
+    }
+
+    /// The constants in use.
+    pub fn constants(&self) -> &[f64] {
+        &self.constants
+    }
+
+    /// The resolved muscles, per actuator.
+    pub fn muscles(&self) -> &[Muscle] {
+        &self.muscles
+    }
+
+    /// Also track the extremes of `Σ cᵢ yᵢ` over the swing (`(state index, c)`).
+    pub fn watch(&mut self, combination: Vec<(usize, f64)>) {
+        self.ranges.push(combination);
+    }
+
+    /// Number of watched combinations.
+    pub fn watched(&self) -> usize {
+        self.ranges.len()
+    }
+
+    /// Activation windows per actuator from a control vector (see
+    /// [`control_names`]).
+    pub fn windows(&self, controls: &[f64]) -> Result<Vec<Window>, SimError> {
+        let n = control_names(self.info).len();
+        if controls.len() != n {
+            return Err(SimError::Controls(format!("{} controls given, the model has {n}", controls.len())));
+        }
+        if let Some(c) = controls.iter().find(|c| !c.is_finite()) {
+            return Err(SimError::Controls(format!("control {c} is not a finite time")));
+        }
+        let mut k = 0;
+        Ok(self
+            .info
+            .actuators
+            .iter()
+            .map(|a| {
+                let onset = controls[k];
+                k += 1;
+                let stop = if a.has_duration {
+                    k += 1;
+                    onset + controls[k - 1].max(0.0)
+                } else {
+                    f64::INFINITY
+                };
+                Window { onset, stop }
+            })
+            .collect())
+    }
+
+    /// The input vector `[t, q, u, constants, inputs]` with the muscle torques
+    /// of `windows` applied at `(t, y)`.
+    pub fn inputs_at(&self, windows: &[Window], t: f64, y: &[f64]) -> Vec<f64> {
+        let mut d = Dynamics::new(self, windows, 0);
+        d.load(t, y);
+        d.x
+    }
+
+    /// Simulates one swing with the given controls.
+    pub fn run(&self, controls: &[f64], options: &SwingOptions) -> Result<SwingResult, SimError> {
+        let windows = self.windows(controls)?;
+        let info = self.info;
+        let n = info.coordinates.len() + info.speeds.len();
+        let mut y: Vec<f64> = info.initial_q.iter().chain(&info.initial_u).copied().collect();
+        let mut held: Vec<bool> = (0..info.locks.len()).map(|l| info.variants[info.initial_variant].locks.contains(&l)).collect();
+        let mut dyns = Dynamics::new(self, &windows, info.initial_variant);
+        // Dependent speeds take their lock values.
+        dyns.set_dependent_speeds(0.0, &mut y, &held);
+        let mut result = SwingResult {
+            impact: None,
+            t_end: 0.0,
+            phases: Vec::new(),
+            trajectory: Vec::new(),
+            steps: 0,
+            rhs_evals: 0,
+            ranges: vec![(f64::INFINITY, f64::NEG_INFINITY); self.ranges.len()],
+        };
+        let mut breakpoints: Vec<f64> = windows.iter().flat_map(|w| [w.onset, w.stop]).collect();
+        breakpoints.extend(self.release.iter().flatten().map(|r| r.not_before));
+        breakpoints.push(self.t_max);
+        breakpoints.retain(|b| b.is_finite() && *b > 0.0 && *b <= self.t_max);
+        breakpoints.sort_by(f64::total_cmp);
+        // Breakpoints a rounding error apart (an onset at 0.15 and a stop at
+        // 0.1 + 0.05) would make a segment too short to integrate: keep the
+        // later one, which is exact for stops (the torque drops there) and
+        // harmless for onsets (activation starts from zero).
+        breakpoints.dedup_by(|later, earlier| {
+            let close = *later - *earlier <= EVENT_TOLERANCE;
+            if close {
+                *earlier = *later;
+            }
+            close
+        });
+        let mut integ = Integ::new(options.method, n);
+        let mut t = 0.0;
+        self.breakpoint(&mut dyns, &windows, t, &y, &mut held);
+        loop {
+            let variant = self.variant_for(&mut held, t)?;
+            if result.phases.last().is_none_or(|p| p.1 != variant) {
+                result.phases.push((t, variant));
+            }
+            dyns.variant = variant;
+            let t_next = breakpoints.iter().copied().find(|&b| b > t).unwrap_or(self.t_max);
+            let (mut events, kinds) = self.events(&windows, variant, t);
+            let record = options.record;
+            let ranges = &self.ranges;
+            let trajectory = &mut result.trajectory;
+            let extremes = &mut result.ranges;
+            let mut steps = 0usize;
+            let start_sample = record && t == 0.0;
+            let mut observer = |t: f64, y: &[f64]| {
+                steps += 1;
+                if record {
+                    trajectory.push(Sample { t, y: y.to_vec(), variant });
+                }
+                for (r, comb) in extremes.iter_mut().zip(ranges) {
+                    let v: f64 = comb.iter().map(|(i, c)| c * y[*i]).sum();
+                    r.0 = r.0.min(v);
+                    r.1 = r.1.max(v);
+                }
+            };
+            if start_sample {
+                observer(0.0, &y);
+            }
+            // An event located within the tolerance of the next breakpoint
+            // leaves nothing to integrate before it.
+            let stop = if t_next - t <= EVENT_TOLERANCE {
+                StopReason::Reached
+            } else {
+                integ.solve(&mut dyns, t, &mut y, t_next, &mut events, &mut observer).map_err(|e| self.integration_error(e))?
+            };
+            result.steps += steps - usize::from(start_sample);
+            match stop {
+                StopReason::Event { index, t: te } => match kinds[index] {
+                    SegmentEvent::Impact => {
+                        let mut kin = vec![0.0; info.kinematic_outputs.len()];
+                        dyns.kinematic(te, &y, &mut kin);
+                        result.impact = Some(Impact { t: te, y: y.clone(), variant, kinematic: kin });
+                        result.t_end = te;
+                        break;
+                    }
+                    SegmentEvent::Release(l) => {
+                        held[l] = false;
+                        t = te;
+                        self.breakpoint(&mut dyns, &windows, t, &y, &mut held);
+                    }
+                    SegmentEvent::Kink => t = te,
+                },
+                StopReason::Reached => {
+                    t = t_next;
+                    if t >= self.t_max {
+                        result.t_end = t;
+                        break;
+                    }
+                    self.breakpoint(&mut dyns, &windows, t, &y, &mut held);
+                }
+            }
+        }
+        result.rhs_evals = dyns.evals;
+        Ok(result)
+    }
+
+    /// At a breakpoint or after a release: MUSCLE's release-all actuators, and
+    /// every held lock whose actuator can already take over.
+    fn breakpoint(&self, dyns: &mut Dynamics<'_, '_>, windows: &[Window], t: f64, y: &[f64], held: &mut [bool]) {
+        for &a in &self.release_all {
+            if t >= windows[a].onset {
+                held.iter_mut().for_each(|h| *h = false);
+            }
+        }
+        loop {
+            let Ok(variant) = self.variant_for(held, t) else { return };
+            dyns.variant = variant;
+            let mut released = false;
+            for (k, &l) in self.info.variants[variant].locks.iter().enumerate() {
+                if self.release_margin(dyns, windows, l, k, t, y) >= 0.0 {
+                    held[l] = false;
+                    released = true;
+                    break;
+                }
+            }
+            if !released {
+                return;
+            }
+        }
+    }
+
+    /// `direction · (T - τ)` for lock `l` (position `k` in the variant), or -1
+    /// when its rule forbids a release now.
+    fn release_margin(&self, dyns: &mut Dynamics<'_, '_>, windows: &[Window], l: usize, k: usize, t: f64, y: &[f64]) -> f64 {
+        let (Some(rule), Some(a)) = (&self.release[l], self.lock_actuator[l]) else { return -1.0 };
+        if t < rule.not_before {
+            return -1.0;
+        }
+        let w = &windows[a];
+        let m = &self.muscles[a];
+        let tau = dyns.holding(t, y, k);
+        let torque = if t < w.onset {
+            match rule.before_onset {
+                BeforeOnset::Never => return -1.0,
+                BeforeOnset::Zero => 0.0,
+            }
+        } else {
+            m.torque(w, t, dyns.velocity(a), self.eccentric)
+        };
+        m.direction * (torque - tau)
+    }
+
+    /// The segment's events: impact first, then one release per held lock
+    /// with a rule, then the kinks of the active muscles' force–velocity
+    /// factor (the velocity crossing zero when lengthening is isometric, and
+    /// crossing `vmax` where the torque is cut off), where the integration
+    /// restarts so that no step straddles a jump in the torque's derivative.
+    fn events<'s>(&'s self, windows: &'s [Window], variant: usize, t: f64) -> (Vec<Event<'s, Dynamics<'s, 'a>>>, Vec<SegmentEvent>) {
+        let impact = self.impact;
+        let mut events = vec![
+            Event::new(move |d: &mut Dynamics<'s, 'a>, t: f64, y: &[f64]| {
+                let mut v = d.kin_buf();
+                d.kinematic(t, y, &mut v);
+                let g = v[impact];
+                d.kin = v;
+                g
+            })
+            .with_direction(Direction::Rising)
+            .with_terminal(true)
+            .with_tolerance(EVENT_TOLERANCE),
+        ];
+        let mut kinds = vec![SegmentEvent::Impact];
+        for (k, &l) in self.info.variants[variant].locks.iter().enumerate() {
+            if self.release[l].is_none() || self.lock_actuator[l].is_none() {
+                continue;
+            }
+            kinds.push(SegmentEvent::Release(l));
+            events.push(
+                Event::new(move |d: &mut Dynamics<'s, 'a>, t: f64, y: &[f64]| d.swing.release_margin_event(d, windows, l, k, t, y))
+                    .with_direction(Direction::Rising)
+                    .with_terminal(true)
+                    .with_tolerance(EVENT_TOLERANCE),
+            );
+        }
+        for (a, m) in self.muscles.iter().enumerate() {
+            if !(windows[a].onset <= t && t < windows[a].stop) {
+                continue;
+            }
+            let mut kinks = Vec::new();
+            if self.eccentric == Eccentric::Isometric {
+                kinks.push(0.0);
+            }
+            if m.cutoff {
+                kinks.push(m.vmax);
+            }
+            for at in kinks {
+                let dir = m.direction;
+                kinds.push(SegmentEvent::Kink);
+                events.push(
+                    Event::new(move |d: &mut Dynamics<'s, 'a>, t: f64, y: &[f64]| {
+                        d.load(t, y);
+                        dir * d.velocity(a) - at
+                    })
+                    .with_direction(Direction::Either)
+                    .with_terminal(true)
+                    .with_tolerance(EVENT_TOLERANCE),
+                );
+            }
+        }
+        (events, kinds)
+    }
+
+    fn release_margin_event(&self, d: &mut Dynamics<'_, '_>, windows: &[Window], l: usize, k: usize, t: f64, y: &[f64]) -> f64 {
+        self.release_margin(d, windows, l, k, t, y)
+    }
+
+    /// The variant for the locks still held: the one declared with exactly
+    /// those locks or, when none is, the one with the most of them and no
+    /// other (golfer6 declares no "shoulder only" variant: releasing the
+    /// wrist from EQNS5 frees the shoulder too, as MUSCLE's `SW = 1` does).
+    /// Locks the chosen variant does not hold are released.
+    fn variant_for(&self, held: &mut [bool], t: f64) -> Result<usize, SimError> {
+        let info = self.info;
+        let mut best: Option<(usize, usize)> = None;
+        let mut tie = false;
+        for (v, variant) in info.variants.iter().enumerate() {
+            if !variant.locks.iter().all(|&l| held[l]) {
+                continue;
+            }
+            let n = variant.locks.len();
+            match best {
+                Some((_, m)) if m > n => {}
+                Some((_, m)) if m == n => tie = true,
+                _ => {
+                    best = Some((v, n));
+                    tie = false;
+                }
+            }
+        }
+        let locks = || (0..held.len()).filter(|&l| held[l]).map(|l| info.locks[l].name.clone()).collect::<Vec<_>>().join(", ");
+        match best {
+            Some((v, _)) if !tie => {
+                for (l, h) in held.iter_mut().enumerate() {
+                    *h = info.variants[v].locks.contains(&l);
+                }
+                Ok(v)
+            }
+            _ => Err(SimError::NoVariant { t, locks: locks() }),
+        }
+    }
+
+    fn integration_error(&self, e: IntegrationError) -> SimError {
+        let info = self.info;
+        let name = |i: usize| {
+            info.coordinates.iter().chain(&info.speeds).nth(i).cloned().unwrap_or_else(|| format!("state {i}"))
+        };
+        let t = match &e {
+            IntegrationError::StepSizeUnderflow { t, .. }
+            | IntegrationError::TooManyHalvings { t, .. }
+            | IntegrationError::NonFinite { t, .. }
+            | IntegrationError::TooManySteps { t, .. }
+            | IntegrationError::Rhs { t, .. }
+            | IntegrationError::NonFiniteEvent { t, .. } => *t,
+            _ => f64::NAN,
+        };
+        let message = match &e {
+            IntegrationError::NonFinite { index, quantity, .. } => {
+                format!("{quantity:?} of `{}` is not finite (singular equations, or a swing gone wild)", name(*index)).to_lowercase()
+            }
+            other => other.to_string(),
+        };
+        SimError::Integration { t, message }
+    }
+}
+
+/// Time tolerance of every event location (s).
+pub const EVENT_TOLERANCE: f64 = 1e-10;
+
+/// What an event of a segment means.
+#[derive(Clone, Copy, Debug)]
+enum SegmentEvent {
+    /// The clubhead reaches the ball.
+    Impact,
+    /// Lock `l` can be released.
+    Release(usize),
+    /// A muscle's force–velocity factor has a kink.
+    Kink,
+}
+
+/// The model's equations in one variant with the muscles applied: the ODE.
+struct Dynamics<'s, 'a> {
+    swing: &'s Swing<'a>,
+    windows: &'s [Window],
+    variant: usize,
+    x: Vec<f64>,
+    scratch: Scratch,
+    out: Vec<f64>,
+    aux: Vec<f64>,
+    kin: Vec<f64>,
+    evals: usize,
+    /// `(variant, t, y)` of the last right-hand side in `out`: an event at
+    /// the end of a step reads the holding torques the step's last
+    /// evaluation already computed.
+    last_rhs: Option<(usize, f64)>,
+    last_y: Vec<f64>,
+}
+
+impl<'s, 'a> Dynamics<'s, 'a> {
+    fn new(swing: &'s Swing<'a>, windows: &'s [Window], variant: usize) -> Self {
+        let info = swing.info;
+        let mut x = vec![0.0; info.n_inputs()];
+        let c0 = info.constants_offset();
+        x[c0..c0 + swing.constants.len()].copy_from_slice(&swing.constants);
+        let longest = (0..info.variants.len()).map(|v| info.full_len(v)).max().unwrap_or(0);
+        Dynamics {
+            swing,
+            windows,
+            variant,
+            x,
+            scratch: Scratch::for_system(swing.system),
+            out: vec![0.0; longest],
+            aux: vec![0.0; info.aux_layout().len],
+            kin: vec![0.0; info.kinematic_outputs.len()],
+            evals: 0,
+            last_rhs: None,
+            last_y: vec![0.0; info.coordinates.len() + info.speeds.len()],
+        }
+    }
+
+    fn kin_buf(&mut self) -> Vec<f64> {
+        std::mem::take(&mut self.kin)
+    }
+
+    /// Fills the input vector for `(t, y)`: state, and the muscle torques.
+    fn load(&mut self, t: f64, y: &[f64]) {
+        let info = self.swing.info;
+        self.x[0] = t;
+        self.x[1..1 + y.len()].copy_from_slice(y);
+        self.swing.system.aux(&self.x, &mut self.scratch, &mut self.aux);
+        let i0 = info.inputs_offset();
+        for (a, m) in self.swing.muscles.iter().enumerate() {
+            let input = info.actuators[a].input;
+            self.x[i0 + input] = m.torque(&self.windows[a], t, self.aux[a], self.swing.eccentric);
+        }
+    }
+
+    /// Velocity actuator `a` works against, at the last `load`.
+    fn velocity(&self, a: usize) -> f64 {
+        self.aux[a]
+    }
+
+    /// Holding torque `k` of the variant at `(t, y)`.
+    fn holding(&mut self, t: f64, y: &[f64], k: usize) -> f64 {
+        if self.last_rhs != Some((self.variant, t)) || self.last_y != y {
+            self.evaluate(t, y);
+        }
+        self.out[y.len() + k]
+    }
+
+    /// The right-hand side (and holding torques) at `(t, y)` into `out`.
+    fn evaluate(&mut self, t: f64, y: &[f64]) {
+        self.load(t, y);
+        self.swing.system.rhs(self.variant, &self.x, &mut self.scratch, &mut self.out);
+        self.last_rhs = Some((self.variant, t));
+        self.last_y.copy_from_slice(y);
+    }
+
+    fn kinematic(&mut self, t: f64, y: &[f64], out: &mut [f64]) {
+        self.load(t, y);
+        self.swing.system.kinematic(&self.x, &mut self.scratch, out);
+    }
+
+    fn set_dependent_speeds(&mut self, t: f64, y: &mut [f64], held: &[bool]) {
+        let info = self.swing.info;
+        let layout = info.aux_layout();
+        self.load(t, y);
+        let nq = info.coordinates.len();
+        for (l, lock) in info.locks.iter().enumerate() {
+            if held[l] {
+                y[nq + lock.speed] = self.aux[layout.lock_values + l];
+            }
+        }
+    }
+}
+
+impl OdeSystem for Dynamics<'_, '_> {
+    fn dim(&self) -> usize {
+        self.swing.info.coordinates.len() + self.swing.info.speeds.len()
+    }
+
+    fn rhs(&mut self, t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+        self.evaluate(t, y);
+        self.evals += 1;
+        dydt.copy_from_slice(&self.out[..y.len()]);
+        Ok(())
+    }
+}
+
+/// One integrator of the chosen method, reused across segments.
+enum Integ {
+    Rosenbrock(Ros34Pw2),
+    DormandPrince(DormandPrince54),
+    KuttaMerson(KuttaMerson),
+}
+
+impl Integ {
+    fn new(m: Method, n: usize) -> Integ {
+        match m {
+            Method::Rosenbrock { rtol, atol } => {
+                Integ::Rosenbrock(Ros34Pw2::new(n, Ros34Pw2Options { rtol, atol, warm_restart: true, ..Default::default() }))
+            }
+            Method::DormandPrince { rtol, atol } => {
+                Integ::DormandPrince(DormandPrince54::new(n, DormandPrinceOptions { rtol, atol, ..Default::default() }))
+            }
+            Method::KuttaMerson { integstp, abserr, relerr } => Integ::KuttaMerson(KuttaMerson::new(n, integstp, abserr, relerr)),
+        }
+    }
+
+    fn solve<'e, S: OdeSystem>(
+        &mut self,
+        sys: &mut S,
+        t0: f64,
+        y: &mut [f64],
+        t_end: f64,
+        events: &mut [Event<'e, S>],
+        observer: &mut dyn FnMut(f64, &[f64]),
+    ) -> Result<StopReason, IntegrationError> {
+        let mut obs = observer;
+        match self {
+            Integ::Rosenbrock(i) => i.solve(sys, t0, y, t_end, events, &mut obs),
+            Integ::DormandPrince(i) => i.solve(sys, t0, y, t_end, events, &mut obs),
+            Integ::KuttaMerson(i) => i.solve(sys, t0, y, t_end, events, &mut obs),
+        }
+    }
+}

@@ -1,0 +1,193 @@
+//! Whole swings of the reference model: integrators against each other and
+//! a tight reference, event convergence, determinism, compiled against
+//! interpreted equations, the switching rule and the shipped controls.
+
+use gsim_tests::{Golfer6, golfer6};
+use sim_runtime::metrics::{SwingMetrics, measure, rows};
+use sim_runtime::objective::Objective;
+use sim_runtime::swing::{Method, SimError, Swing, SwingOptions, SwingResult};
+
+/// Controls (TORSO onset/duration, SHOULDER onset/duration, WRIST
+/// onset/duration, ARMROT onset) that reach impact with every integrator;
+/// not an optimised swing.
+const CONTROLS: [f64; 7] = [0.0, 0.4, 0.08, 0.4, 0.12, 0.4, 0.2];
+
+/// The relative tolerance of [`Method::DEFAULT`].
+const DEFAULT_RTOL: f64 = match Method::DEFAULT {
+    Method::Rosenbrock { rtol, .. } => rtol,
+    _ => panic!("the default is the Rosenbrock method"),
+};
+
+fn run(g: &Golfer6, method: Method) -> SwingResult {
+    let swing = g.swing();
+    swing.run(&CONTROLS, &SwingOptions { method, record: false }).expect("the swing integrates")
+}
+
+fn speed(g: &Golfer6, r: &SwingResult) -> f64 {
+    let k = g.system.info().kinematic_output("HEADSPEED").expect("HEADSPEED");
+    r.impact.as_ref().expect("impact").kinematic[k]
+}
+
+fn metrics(swing: &Swing<'_>, g: &Golfer6, controls: &[f64]) -> SwingMetrics {
+    let r = swing.run(controls, &SwingOptions { method: Method::DEFAULT, record: true }).expect("the swing integrates");
+    let windows = swing.windows(controls).expect("valid controls");
+    measure(swing, &g.scenario, &r, &rows(swing, &windows, &r)).expect("impact")
+}
+
+#[test]
+fn default_method_gives_the_clubhead_speed_of_a_tight_reference() {
+    let g = golfer6("medium", "regular");
+    let reference = run(&g, Method::REFERENCE);
+    let default = run(&g, Method::DEFAULT);
+    let (v_ref, v) = (speed(&g, &reference), speed(&g, &default));
+    // Global error of a tolerance-controlled method: a small multiple of
+    // the relative tolerance asked (1e-4); measured 1.3e-4 on this swing.
+    assert!((v - v_ref).abs() < 2.0 * DEFAULT_RTOL * v_ref, "default {v} vs reference {v_ref} m/s");
+    let (t_ref, t) = (reference.impact.unwrap().t, default.impact.unwrap().t);
+    assert!((t - t_ref).abs() < 1e-5, "impact at {t} vs {t_ref} s");
+    assert!(default.rhs_evals * 20 < reference.rhs_evals, "the stiff method takes far fewer evaluations");
+}
+
+#[test]
+fn kutta_merson_at_the_thesis_tolerances_agrees_with_the_default() {
+    let g = golfer6("medium", "regular");
+    let km = run(&g, Method::THESIS);
+    let default = run(&g, Method::DEFAULT);
+    let (a, b) = (speed(&g, &km), speed(&g, &default));
+    assert!((a - b).abs() < 2.0 * DEFAULT_RTOL * a, "Kutta-Merson {a} vs default {b} m/s");
+    assert_eq!(km.phases.len(), default.phases.len());
+    for (p, q) in km.phases.iter().zip(&default.phases) {
+        assert_eq!(p.1, q.1, "same variants in the same order");
+        assert!((p.0 - q.0).abs() < 1e-5, "switch at {} vs {} s", p.0, q.0);
+    }
+    // The thesis's step sequence: stability holds Kutta-Merson to ~3e-5 s.
+    assert!(km.steps > 5000, "{} steps", km.steps);
+}
+
+#[test]
+fn event_times_converge_as_tolerances_tighten() {
+    let g = golfer6("medium", "regular");
+    let reference = run(&g, Method::REFERENCE);
+    let t_ref = reference.impact.as_ref().unwrap().t;
+    let errors: Vec<f64> = [1e-3, 1e-5, 1e-7]
+        .iter()
+        .map(|&rtol| {
+            let r = run(&g, Method::Rosenbrock { rtol, atol: rtol * 1e-2 });
+            (r.impact.unwrap().t - t_ref).abs()
+        })
+        .collect();
+    assert!(errors[1] < errors[0] && errors[2] < errors[1], "impact-time errors {errors:?}");
+    assert!(errors[2] < 1e-7, "{errors:?}");
+    // Each switch too.
+    let tight = run(&g, Method::Rosenbrock { rtol: 1e-8, atol: 1e-10 });
+    for (p, q) in tight.phases.iter().zip(&reference.phases) {
+        assert!((p.0 - q.0).abs() < 1e-7, "switch at {} vs {} s", p.0, q.0);
+    }
+}
+
+#[test]
+fn a_swing_is_bit_for_bit_deterministic() {
+    let g = golfer6("medium", "regular");
+    let swing = g.swing();
+    let options = SwingOptions { method: Method::DEFAULT, record: true };
+    let a = swing.run(&CONTROLS, &options).unwrap();
+    let b = swing.run(&CONTROLS, &options).unwrap();
+    assert_eq!(a, b);
+    // On other threads, concurrently.
+    let c: Vec<SwingResult> = std::thread::scope(|s| {
+        let hs: Vec<_> = (0..2).map(|_| s.spawn(|| swing.run(&CONTROLS, &options).unwrap())).collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    assert!(c.iter().all(|r| *r == a));
+}
+
+#[test]
+fn compiled_and_interpreted_equations_give_the_same_swing() {
+    let g = golfer6("medium", "regular");
+    let model = gsim_tests::model("golfer6.gmodel");
+    let interp = codegen::Interpreter::new(&model).expect("derives");
+    let compiled = g.swing();
+    let interpreted = Swing::new(&interp, &g.scenario, g.constants.clone()).expect("scenario fits");
+    let a = metrics(&compiled, &g, &CONTROLS);
+    let b = metrics(&interpreted, &g, &CONTROLS);
+    let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1.0);
+    assert!(close(a.clubhead_speed, b.clubhead_speed), "{} vs {}", a.clubhead_speed, b.clubhead_speed);
+    assert!(close(a.impact_time, b.impact_time));
+    assert!(close(a.lead_cm, b.lead_cm) && close(a.toe_down_cm, b.toe_down_cm));
+    assert!(close(a.dynamic_loft_deg, b.dynamic_loft_deg) && close(a.dynamic_close_deg, b.dynamic_close_deg));
+    assert!(close(a.radial_force, b.radial_force));
+    assert_eq!(a.phases.len(), b.phases.len());
+    assert_eq!(a.steps, b.steps);
+}
+
+#[test]
+fn locks_release_when_the_muscle_can_take_over_and_the_motion_is_continuous() {
+    let g = golfer6("medium", "regular");
+    let swing = g.swing();
+    let info = g.system.info();
+    let r = swing.run(&CONTROLS, &SwingOptions { method: Method::DEFAULT, record: true }).unwrap();
+    let names: Vec<&str> = r.phases.iter().map(|p| info.variants[p.1].name.as_str()).collect();
+    assert_eq!(names, ["EQNS5", "EQNS6", "EQNS1"], "shoulder released first, then the wrist");
+    let windows = swing.windows(&CONTROLS).unwrap();
+    // The shoulder lets go after its onset, when its torque reaches the
+    // holding torque: at the release the two agree.
+    let t_shoulder = r.phases[1].0;
+    assert!(t_shoulder > windows[1].onset);
+    let rows = rows(&swing, &windows, &r);
+    let before = rows.iter().rev().find(|row| row.t <= t_shoulder && row.variant == r.phases[0].1).unwrap();
+    let after = rows.iter().find(|row| row.t >= t_shoulder && row.variant == r.phases[1].1).unwrap();
+    assert!((before.t - t_shoulder).abs() < 1e-9 && (after.t - t_shoulder).abs() < 1e-9);
+    let tab3 = info.input("TAB3").unwrap();
+    let (held, free) = (before.inputs[tab3], after.inputs[tab3]);
+    assert!((held - free).abs() < 1e-5 * held.abs().max(1.0), "holding {held} vs muscle {free} N m");
+    // The wrist waits for t > 0.1 s.
+    assert!(r.phases[2].0 > 0.1);
+}
+
+#[test]
+fn bad_controls_are_errors_not_panics() {
+    let g = golfer6("medium", "regular");
+    let swing = g.swing();
+    let o = SwingOptions::default();
+    assert!(matches!(swing.run(&CONTROLS[..3], &o), Err(SimError::Controls(_))));
+    let mut nan = CONTROLS;
+    nan[2] = f64::NAN;
+    let e = swing.run(&nan, &o).unwrap_err();
+    assert!(e.to_string().contains("not a finite time"), "{e}");
+}
+
+#[test]
+fn without_muscles_the_club_never_reaches_the_ball() {
+    let g = golfer6("medium", "regular");
+    // Every onset after t_max: the backswing just coasts.
+    let late = [1.0, 0.1, 1.0, 0.1, 1.0, 0.1, 1.0];
+    let r = g.swing().run(&late, &SwingOptions::default()).unwrap();
+    assert!(r.impact.is_none());
+    assert_eq!(r.t_end, g.scenario.t_max);
+}
+
+#[test]
+fn shipped_controls_give_a_proper_swing_for_every_golfer_and_club() {
+    let base = golfer6("medium", "regular");
+    for golfer in base.scenario.golfers.keys() {
+        for club in base.scenario.clubs.keys() {
+            let g = golfer6(golfer, club);
+            let named = g.scenario.shipped_controls(golfer, club).unwrap_or_else(|| panic!("no controls for {golfer}/{club}"));
+            let controls = sim_runtime::scenario::control_vector(g.system.info(), named).unwrap();
+            let swing = g.swing();
+            let m = metrics(&swing, &g, &controls);
+            assert!(m.face_deviation_deg.abs() < 2.0, "{golfer}/{club}: face {} deg off the target line", m.face_deviation_deg);
+            // The reference geometry puts the ball out of reach of fast
+            // swings (README, "The ball"): bound the miss, do not hide it.
+            assert!(m.miss_distance_cm < 80.0, "{golfer}/{club}: the clubhead misses the ball by {} cm", m.miss_distance_cm);
+            let objective = Objective::new(g.swing(), &g.scenario).unwrap();
+            let e = objective.evaluate(&controls, &SwingOptions::default()).unwrap();
+            for (p, v) in g.scenario.penalties.iter().zip(&e.parts) {
+                if p.name != "miss" && p.name != "face_deviation" {
+                    assert_eq!(*v, 0.0, "{golfer}/{club}: penalty {} = {v}", p.name);
+                }
+            }
+            assert!(m.clubhead_speed > 25.0, "{golfer}/{club}: {} m/s", m.clubhead_speed);
+        }
+    }
+}
