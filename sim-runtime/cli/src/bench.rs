@@ -74,6 +74,17 @@ pub(crate) fn run(json: bool) -> Result<(), Reported> {
             results.push((format!("full_{label}{vname}_ns"), time_ns(15, n, full)));
         }
     }
+    // One swing t = 0 → impact, compiled, default integrator: the shipped
+    // controls of the default golfer and club.
+    let s = crate::swing::setup(None, None)?;
+    let controls = crate::swing::controls(&s, None)?;
+    let swing = sim_runtime::swing::Swing::new(s.system, &s.scenario, s.constants.clone()).map_err(|e| Reported(format!("error: {e}")))?;
+    let options = sim_runtime::swing::SwingOptions::default();
+    let mut one = || {
+        std::hint::black_box(swing.run(std::hint::black_box(&controls), &options).expect("the shipped swing integrates"));
+    };
+    let n = calibrate(&mut one).max(3);
+    results.push(("swing_ms".into(), time_ns(15, n, one) * 1e-6));
     if json {
         let mut m = Map::new();
         for (k, v) in &results {

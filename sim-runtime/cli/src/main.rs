@@ -8,8 +8,11 @@
 //! `error: MESSAGE`; never a panic or a backtrace.
 
 mod bench;
+mod calibrate;
 mod eval;
+mod optimize;
 mod state;
+mod swing;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -49,12 +52,81 @@ enum Command {
         /// The model file.
         file: PathBuf,
     },
+    /// Simulate one downswing of the reference model and print its summary.
+    Swing {
+        #[command(flatten)]
+        who: Who,
+        /// Controls (JSON: control name to seconds, or OPT JSON); default: the shipped ones.
+        #[arg(long)]
+        controls: Option<PathBuf>,
+        /// Also write the time series (CSV), SWING JSON and plots (PNG, SVG) here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print SWING JSON.
+        #[arg(long)]
+        json: bool,
+        /// Integrate with the thesis's Kutta–Merson and tolerances instead of the default.
+        #[arg(long)]
+        thesis_integrator: bool,
+    },
+    /// Optimise the muscle controls of the reference model for one golfer and club.
+    Optimize {
+        #[command(flatten)]
+        who: Who,
+        #[command(flatten)]
+        search: Search,
+        /// Write the best controls, the history (CSV, plot) and a checkpoint after every generation here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue the run whose checkpoint is in --out.
+        #[arg(long)]
+        resume: bool,
+        /// Start CMA-ES at these controls (a control object or OPT JSON), with a local step size.
+        #[arg(long, value_name = "FILE")]
+        start: Option<PathBuf>,
+        /// Print OPT JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Choose each golfer's strength so that its optimised clubhead speed hits the thesis's (Table 3.1.2.1).
+    Calibrate {
+        #[command(flatten)]
+        search: Search,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Time the hot paths on this machine.
     Bench {
         /// Print BENCH JSON.
         #[arg(long)]
         json: bool,
     },
+}
+
+/// Which golfer swings which club.
+#[derive(clap::Args)]
+struct Who {
+    /// Golfer: slow, medium or fast (default: the scenario's).
+    #[arg(long)]
+    golfer: Option<String>,
+    /// Club: flexible, regular, stiff or rigid (default: the scenario's).
+    #[arg(long)]
+    club: Option<String>,
+}
+
+/// How controls are searched.
+#[derive(clap::Args)]
+struct Search {
+    /// Search method.
+    #[arg(long, value_enum, default_value = "cmaes")]
+    method: optimize::SearchMethod,
+    /// Seed of every random draw: same seed, same result, whatever the thread count.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Simulations per optimisation (default: 400000 for ga, the thesis's 200 × 2000; 20000 for cmaes).
+    #[arg(long)]
+    budget: Option<u64>,
 }
 
 /// A failure already rendered for the user.
@@ -67,6 +139,21 @@ fn main() -> ExitCode {
         Command::Eval { file, state, variant, compiled } => eval::run(&file, state.as_deref(), variant.as_deref(), compiled),
         Command::Codegen { file } => codegen_cmd(&file),
         Command::Bench { json } => bench::run(json),
+        Command::Swing { who, controls, out, json, thesis_integrator } => {
+            swing::run(who.golfer.as_deref(), who.club.as_deref(), controls.as_deref(), out.as_deref(), json, thesis_integrator)
+        }
+        Command::Optimize { who, search, out, resume, start, json } => optimize::run(&optimize::Request {
+            golfer: who.golfer.as_deref(),
+            club: who.club.as_deref(),
+            method: search.method,
+            seed: search.seed,
+            budget: search.budget,
+            out: out.as_deref(),
+            resume,
+            start: start.as_deref(),
+            json,
+        }),
+        Command::Calibrate { search, json } => calibrate::run(search.method, search.seed, search.budget, json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,5 +1,6 @@
 //! End-to-end tests of the `gsim` binary: exit codes, the located error
-//! format, STATE JSON handling and EVAL JSON keys (CONTRACT.md).
+//! format, STATE JSON handling, EVAL, SWING and OPT JSON keys (CONTRACT.md),
+//! the files `swing --out` writes, and `optimize --resume`.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -110,9 +111,94 @@ fn eval_reads_a_state_and_rejects_what_does_not_fit() {
 
 #[test]
 fn every_command_has_help() {
-    for cmd in [vec!["--help"], vec!["check", "--help"], vec!["eval", "--help"]] {
+    for cmd in ["check", "eval", "codegen", "swing", "optimize", "calibrate", "bench"].map(|c| vec![c, "--help"]).into_iter().chain([vec!["--help"]]) {
         let (code, out, _) = gsim(&cmd);
         assert_eq!(code, 0);
         assert!(out.contains("Usage"), "{out}");
     }
+}
+
+fn scratch_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("gsim-cli-{}", std::process::id())).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn json(text: &str) -> serde_json::Value {
+    serde_json::from_str(text).unwrap_or_else(|e| panic!("not JSON ({e}): {text}"))
+}
+
+#[test]
+fn swing_prints_swing_json_and_writes_its_reports() {
+    let dir = scratch_dir("swing");
+    let d = dir.display().to_string();
+    let (code, out, err) = gsim(&["swing", "--json", "--out", &d]);
+    assert_eq!(code, 0, "{err}");
+    let v = json(&out);
+    for k in [
+        "clubhead_speed", "kick_velocity", "max_kick_velocity", "lead_cm", "max_lead_cm", "toe_down_cm", "max_toe_down_cm",
+        "dynamic_loft_deg", "dynamic_close_deg", "max_lag_cm", "max_toe_up_cm", "time_to_max_toe_up", "impact_time", "penalty",
+        "objective", "golfer", "club",
+    ] {
+        assert!(v.get(k).is_some(), "SWING JSON lacks `{k}`: {out}");
+    }
+    assert_eq!(v["golfer"], "medium");
+    assert_eq!(v["club"], "regular");
+    for f in ["swing.csv", "swing.json", "controls.json"]
+        .into_iter()
+        .map(String::from)
+        .chain(["torques", "coordinates", "deflections", "kick_velocity", "radial_force", "stick_swing_plane", "stick_behind"].iter().flat_map(|p| [format!("{p}.png"), format!("{p}.svg")]))
+    {
+        let len = std::fs::metadata(dir.join(&f)).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 100, "{f} missing or empty");
+    }
+    let csv = std::fs::read_to_string(dir.join("swing.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.starts_with("t [s],variant,QA3 [rad],"), "{header}");
+    assert!(header.contains("TAB3 [N*m]") || header.contains("TAB3 [N m]") || header.contains("TAB3 ["), "{header}");
+    // The controls written replay the same swing.
+    let (code, again, err) = gsim(&["swing", "--json", "--controls", &dir.join("controls.json").display().to_string()]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(json(&again)["clubhead_speed"], v["clubhead_speed"]);
+}
+
+#[test]
+fn swing_rejects_unknown_golfers_and_bad_controls() {
+    let (code, _, err) = gsim(&["swing", "--golfer", "pro"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("unknown golfer `pro` (choose fast, medium, slow)"), "{err}");
+    let p = scratch("controls.json", r#"{"TORSO.onset": 0.0}"#);
+    let (code, _, err) = gsim(&["swing", "--controls", &p]);
+    assert_eq!(code, 1);
+    assert!(err.contains("missing control `TORSO.duration`"), "{err}");
+}
+
+#[test]
+fn optimize_resumed_from_a_checkpoint_ends_as_an_uninterrupted_run() {
+    let whole = scratch_dir("opt-whole");
+    let (code, out, err) = gsim(&["optimize", "--budget", "300", "--seed", "5", "--json", "--out", &whole.display().to_string()]);
+    assert_eq!(code, 0, "{err}");
+    let a = json(&out);
+    for k in ["method", "seed", "evaluations", "wall_s", "objective", "clubhead_speed", "controls", "golfer", "club"] {
+        assert!(a.get(k).is_some(), "OPT JSON lacks `{k}`: {out}");
+    }
+    assert_eq!(a["method"], "cmaes");
+    assert_eq!(a["seed"], 5);
+    let history = std::fs::read_to_string(whole.join("history.csv")).unwrap();
+    assert!(history.starts_with("generation,evaluations,failures,best,best_so_far\n"), "{history}");
+    // Stopped half-way (as a kill after a generation would leave it), then resumed.
+    let part = scratch_dir("opt-part");
+    let p = part.display().to_string();
+    let (code, _, err) = gsim(&["optimize", "--budget", "150", "--seed", "5", "--out", &p]);
+    assert_eq!(code, 0, "{err}");
+    let (code, out, err) = gsim(&["optimize", "--budget", "300", "--resume", "--json", "--out", &p]);
+    assert_eq!(code, 0, "{err}");
+    let b = json(&out);
+    assert_eq!(a["controls"], b["controls"]);
+    assert_eq!(a["objective"], b["objective"]);
+    assert_eq!(a["evaluations"], b["evaluations"]);
+    // Resuming needs the run's folder.
+    let (code, _, err) = gsim(&["optimize", "--resume"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--resume needs --out DIR"), "{err}");
 }
