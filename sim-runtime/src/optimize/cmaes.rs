@@ -26,6 +26,13 @@
 //!   [`Cmaes`]) the strategy restarts with λ multiplied by
 //!   [`CmaesConfig::population_growth`] (2), until
 //!   [`CmaesConfig::max_restarts`] restarts are spent.
+//! * **BIPOP** ([`RestartRegime::Bipop`], Hansen 2009, "Benchmarking a
+//!   BI-population CMA-ES on the BBOB-2009 function testbed"): restarts
+//!   alternate between that large-population regime and runs with a small
+//!   population and step size, λ_s = ⌊λ_def (λ_l / (2 λ_def))^(U²)⌋ and
+//!   σ₀·10^(−2U) with U uniform in [0, 1], whichever regime has used fewer
+//!   evaluations so far. Objectives whose best basin is narrow, where large
+//!   populations converge to a broad inferior one, need the small runs.
 //! * **Failures** (score −∞) rank last, ties by sample index.
 //!
 //! Internally the strategy minimises the *cost* `−score`.
@@ -40,6 +47,21 @@ use super::{Optimizer, exact};
 
 const PURPOSE_SAMPLE: u64 = 0x636D_0001;
 const PURPOSE_RESTART: u64 = 0x636D_0002;
+const PURPOSE_BIPOP: u64 = 0x636D_0003;
+
+/// How restarts choose their population and step size.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RestartRegime {
+    /// IPOP: every restart multiplies λ by
+    /// [`CmaesConfig::population_growth`].
+    #[default]
+    Ipop,
+    /// BIPOP: IPOP restarts interleaved with small-population, small-step
+    /// runs, each regime getting about half of the evaluations; only the
+    /// large-population restarts count against
+    /// [`CmaesConfig::max_restarts`].
+    Bipop,
+}
 
 /// Where a restarted run puts its initial mean.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -76,6 +98,9 @@ pub struct CmaesConfig {
     pub population_growth: usize,
     /// Initial mean of restarted runs.
     pub restart_mean: RestartMean,
+    /// Population and step size of restarted runs.
+    #[serde(default)]
+    pub restart_regime: RestartRegime,
     /// TolX: a run ends when σ·max(|p_c,ᵢ|, √Cᵢᵢ) < tol_x for every
     /// coordinate. Default 1e-11 × σ₀ (set by the constructors; update it
     /// if you change `sigma`).
@@ -108,6 +133,7 @@ impl CmaesConfig {
             max_restarts: 9,
             population_growth: 2,
             restart_mean: RestartMean::UniformInBounds,
+            restart_regime: RestartRegime::Ipop,
             tol_x: 1e-11 * sigma0,
             tol_fun: 1e-12,
             tol_condition: 1e14,
@@ -289,6 +315,16 @@ pub struct RunSummary {
     pub population_size: usize,
     /// The termination criterion that ended it.
     pub reason: String,
+    /// Whether it was a small-population run of the BIPOP regime.
+    #[serde(default)]
+    pub small: bool,
+}
+
+impl RunSummary {
+    /// Samples it evaluated.
+    pub fn evaluations(&self) -> u64 {
+        (self.end_generation - self.start_generation) * self.population_size as u64
+    }
 }
 
 /// State of the boundary handling of `cmaes.m`.
@@ -347,10 +383,12 @@ struct Sample {
 }
 
 impl Strategy {
-    fn new(config: &CmaesConfig, lambda: usize, mean: Vec<f64>) -> Self {
+    /// A fresh run; `sigma_scale` multiplies the configured step size.
+    fn new(config: &CmaesConfig, lambda: usize, mean: Vec<f64>, sigma_scale: f64) -> Self {
         let n = mean.len();
-        let sigma0 = config.sigma.iter().copied().fold(0.0, f64::max);
-        let d: Vec<f64> = config.sigma.iter().map(|s| s / sigma0).collect();
+        let largest = config.sigma.iter().copied().fold(0.0, f64::max);
+        let sigma0 = sigma_scale * largest;
+        let d: Vec<f64> = config.sigma.iter().map(|s| s / largest).collect();
         let mut c = vec![0.0; n * n];
         let mut b = vec![0.0; n * n];
         for i in 0..n {
@@ -525,6 +563,9 @@ pub struct Cmaes {
     generation: u64,
     run_start: u64,
     strategy: Strategy,
+    /// Whether the current run is a small BIPOP run.
+    #[serde(default)]
+    small: bool,
     runs: Vec<RunSummary>,
     finished: Option<String>,
 }
@@ -540,13 +581,14 @@ impl Cmaes {
         let lambda = config
             .population_size
             .unwrap_or_else(|| StrategyParameters::default_population_size(config.dimension()));
-        let strategy = Strategy::new(&config, lambda, config.mean.clone());
+        let strategy = Strategy::new(&config, lambda, config.mean.clone(), 1.0);
         Ok(Cmaes {
             config,
             seed,
             generation: 0,
             run_start: 0,
             strategy,
+            small: false,
             runs: Vec::new(),
             finished: None,
         })
@@ -681,6 +723,43 @@ impl Cmaes {
             }
         }
         None
+    }
+
+    /// Starts the next run after one ended for `reason`, or finishes.
+    fn restart(&mut self, reason: &str) {
+        let large: Vec<&RunSummary> = self.runs.iter().filter(|r| !r.small).collect();
+        let large_lambda = large.last().map_or(self.strategy.params.lambda, |r| r.population_size);
+        let large_evals: u64 = large.iter().map(|r| r.evaluations()).sum();
+        let small_evals: u64 = self.runs.iter().filter(|r| r.small).map(|r| r.evaluations()).sum();
+        let (lambda, sigma_scale, small) = match self.config.restart_regime {
+            RestartRegime::Bipop if small_evals < large_evals => {
+                let default = self
+                    .config
+                    .population_size
+                    .unwrap_or_else(|| StrategyParameters::default_population_size(self.dimension()));
+                let mut rng = stream(self.seed, self.generation, PURPOSE_BIPOP, self.runs.len() as u64);
+                let u = rng.random::<f64>();
+                let ratio = (0.5 * large_lambda as f64 / default as f64).max(1.0);
+                let lambda = ((default as f64 * ratio.powf(u * u)).floor() as usize).max(default);
+                (lambda, 10f64.powf(-2.0 * u), true)
+            }
+            _ => {
+                if large.len() as u64 > u64::from(self.config.max_restarts) {
+                    self.finished = Some(format!(
+                        "{reason} (run {} of {}, λ = {})",
+                        large.len(),
+                        u64::from(self.config.max_restarts) + 1,
+                        large_lambda
+                    ));
+                    return;
+                }
+                (large_lambda.saturating_mul(self.config.population_growth), 1.0, false)
+            }
+        };
+        let mean = self.restart_mean();
+        self.strategy = Strategy::new(&self.config, lambda, mean, sigma_scale);
+        self.small = small;
+        self.run_start = self.generation;
     }
 
     fn restart_mean(&self) -> Vec<f64> {
@@ -845,19 +924,9 @@ impl Optimizer for Cmaes {
                 end_generation: self.generation,
                 population_size: lambda,
                 reason: reason.clone(),
+                small: self.small,
             });
-            if self.runs.len() as u64 > u64::from(self.config.max_restarts) {
-                self.finished = Some(format!(
-                    "{reason} (run {} of {}, λ = {lambda})",
-                    self.runs.len(),
-                    u64::from(self.config.max_restarts) + 1
-                ));
-            } else {
-                let lambda = lambda.saturating_mul(self.config.population_growth);
-                let mean = self.restart_mean();
-                self.strategy = Strategy::new(&self.config, lambda, mean);
-                self.run_start = self.generation;
-            }
+            self.restart(&reason);
         }
     }
 
@@ -1076,6 +1145,50 @@ mod tests {
             successes >= 8,
             "{successes}/10 successes, restarts {restarts:?}"
         );
+    }
+
+    #[test]
+    fn bipop_finds_the_global_minimum_of_rastrigin_4d_and_splits_its_budget() {
+        let mut successes = 0;
+        for seed in 0..10 {
+            let mut c = CmaesConfig::in_bounds(Bounds::uniform(4, -5.12, 5.12).unwrap()).unwrap();
+            c.restart_regime = RestartRegime::Bipop;
+            let mut runner = Runner::new(Cmaes::new(c, seed).unwrap())
+                .with_direction(Direction::Minimize)
+                .with_target(1e-9)
+                .with_max_evaluations(400_000);
+            let report = runner.run(|x: &[f64]| Some(rastrigin(x))).unwrap();
+            if report.stop_reason == StopReason::TargetReached {
+                successes += 1;
+            }
+        }
+        assert!(successes >= 8, "{successes}/10 successes");
+
+        // Without a target: the small runs take about as many evaluations
+        // as the large ones, have at least the default λ and never more
+        // than half the largest one; only large runs grow λ.
+        let mut c = CmaesConfig::in_bounds(Bounds::uniform(4, -5.12, 5.12).unwrap()).unwrap();
+        c.restart_regime = RestartRegime::Bipop;
+        c.max_restarts = 4;
+        c.tol_fun = 1e-6;
+        let mut runner = Runner::new(Cmaes::new(c, 3).unwrap()).with_direction(Direction::Minimize);
+        let report = runner.run(|x: &[f64]| Some(rastrigin(x))).unwrap();
+        assert!(matches!(report.stop_reason, StopReason::Finished(_)));
+        let runs = runner.optimizer().runs();
+        let large: Vec<usize> = runs.iter().filter(|r| !r.small).map(|r| r.population_size).collect();
+        assert_eq!(large, vec![8, 16, 32, 64, 128]);
+        let small: Vec<&RunSummary> = runs.iter().filter(|r| r.small).collect();
+        assert!(!small.is_empty());
+        for (i, r) in runs.iter().enumerate().filter(|(_, r)| r.small) {
+            let before = runs[..i].iter().filter(|r| !r.small).map(|r| r.population_size).max().unwrap();
+            assert!(r.population_size >= 8 && r.population_size <= (before / 2).max(8), "{r:?}");
+        }
+        let (l, s): (u64, u64) = (
+            runs.iter().filter(|r| !r.small).map(RunSummary::evaluations).sum(),
+            small.iter().map(|r| r.evaluations()).sum(),
+        );
+        assert_eq!(l + s, report.evaluations);
+        assert!(s > l / 4, "small runs {s} of {} evaluations", l + s);
     }
 
     #[test]

@@ -46,7 +46,7 @@ pub mod runner;
 use serde::{Deserialize, Serialize};
 
 pub use bounds::{Bounds, ConfigError};
-pub use cmaes::{Cmaes, CmaesConfig, RestartMean, RunSummary, StrategyParameters};
+pub use cmaes::{Cmaes, CmaesConfig, RestartMean, RestartRegime, RunSummary, StrategyParameters};
 pub use ga::{GaConfig, GeneticAlgorithm};
 pub use runner::{
     Best, GenerationRecord, Limits, ObjectiveValue, OptimizeError, Progress, Report, Runner,
