@@ -5,18 +5,23 @@
 //! Speed grows like a power of the strength; each step fits that power
 //! through the last two optimisations (log–log secant) and aims at the
 //! target. Every optimisation is `gsim optimize` with a fixed seed, so the
-//! calibration is deterministic.
+//! calibration is deterministic. `--from-shipped` starts each at the shipped
+//! controls, the way `scripts/ship-swings.sh` refines them, so that a
+//! calibration and the shipped swings agree.
 
 use crate::Reported;
 use crate::optimize::{SearchMethod, search};
-use crate::swing::setup;
+use crate::swing::{controls, setup};
 use serde_json::{Map, Value, json};
 
 /// Most optimisations per golfer.
 const MAX_STEPS: usize = 8;
 
 /// Runs `gsim calibrate`.
-pub(crate) fn run(method: SearchMethod, seed: u64, budget: Option<u64>, json: bool) -> Result<(), Reported> {
+pub(crate) fn run(method: SearchMethod, seed: u64, budget: Option<u64>, from_shipped: bool, json: bool) -> Result<(), Reported> {
+    if from_shipped && method != SearchMethod::Cmaes {
+        return Err(Reported("error: --from-shipped works with --method cmaes".into()));
+    }
     let base = setup(None, None)?;
     let cal = base.scenario.calibration.clone().ok_or_else(|| Reported("error: the scenario has no `calibration`".into()))?;
     let mut results = Map::new();
@@ -26,6 +31,7 @@ pub(crate) fn run(method: SearchMethod, seed: u64, budget: Option<u64>, json: bo
         let info = s.system.info();
         let k = info.constant(&cal.constant).ok_or_else(|| Reported(format!("error: calibration: model `{}` has no constant `{}`", info.name, cal.constant)))?;
         let set = s.scenario.golfers.get(golfer).cloned().unwrap_or_default();
+        let start = if from_shipped { Some(controls(&s, None)?) } else { None };
         let mut x = s.constants[k];
         let mut history: Vec<(f64, f64)> = Vec::new();
         // v ∝ x^power near the answer; speed grows about like √strength.
@@ -34,7 +40,7 @@ pub(crate) fn run(method: SearchMethod, seed: u64, budget: Option<u64>, json: bo
             // The value shipped is the one measured.
             x = round_sig(x);
             s.constants[k] = x;
-            let v = search(&s, method, seed, budget, None, false, None, false)?.speed;
+            let v = search(&s, method, seed, budget, None, false, start.as_deref(), false)?.speed;
             eprintln!("{golfer}: {} = {x:.5} gives {v:.3} m/s (target {target})", cal.constant);
             history.push((x, v));
             if (v - target).abs() <= cal.tolerance / 2.0 || history.len() == MAX_STEPS {
@@ -72,7 +78,9 @@ pub(crate) fn run(method: SearchMethod, seed: u64, budget: Option<u64>, json: bo
     if json {
         println!("{}", serde_json::to_string_pretty(&Value::Object(results)).expect("serializes"));
     } else {
-        println!("% Calibrated by `gsim calibrate --method {} --seed {seed}`:", method.name());
+        let from = if from_shipped { " --from-shipped" } else { "" };
+        let budget = budget.map_or_else(String::new, |b| format!(" --budget {b}"));
+        println!("% Calibrated by `gsim calibrate --method {} --seed {seed}{budget}{from}`:", method.name());
         for l in lines {
             println!("{l}");
         }

@@ -92,6 +92,9 @@ enum Command {
     Calibrate {
         #[command(flatten)]
         search: Search,
+        /// Start every CMA-ES search at the golfer's shipped controls (a local refinement: minutes, not a fresh search).
+        #[arg(long)]
+        from_shipped: bool,
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
@@ -153,7 +156,9 @@ fn main() -> ExitCode {
             start: start.as_deref(),
             json,
         }),
-        Command::Calibrate { search, json } => calibrate::run(search.method, search.seed, search.budget, json),
+        Command::Calibrate { search, from_shipped, json } => {
+            calibrate::run(search.method, search.seed, search.budget, from_shipped, json)
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

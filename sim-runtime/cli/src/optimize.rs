@@ -10,7 +10,7 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 use serde_json::{Map, Value, json};
 use sim_runtime::objective::Objective;
-use sim_runtime::optimize::{Bounds, Cmaes, CmaesConfig, GaConfig, GeneticAlgorithm, Optimizer, Report, Runner};
+use sim_runtime::optimize::{Bounds, Cmaes, CmaesConfig, GaConfig, GeneticAlgorithm, Optimizer, Report, RestartRegime, Runner};
 use sim_runtime::scenario::{control_bounds, control_names};
 use sim_runtime::swing::{Swing, SwingOptions};
 use std::path::{Path, PathBuf};
@@ -21,7 +21,7 @@ use std::time::Instant;
 pub(crate) enum SearchMethod {
     /// The thesis's genetic algorithm (Appendix D): 200 × 2000.
     Ga,
-    /// CMA-ES with bounds and IPOP restarts.
+    /// CMA-ES with bounds and BIPOP restarts.
     Cmaes,
 }
 
@@ -171,6 +171,9 @@ pub(crate) fn search(
         }
         // Clubhead speeds are worth 1e-4 m/s, not 1e-12.
         c.tol_fun = 1e-4;
+        // The best swings lie in narrow basins that large populations miss
+        // (IPOP alone: 3 of 8 seeds stuck 0.2 m/s low on medium/regular).
+        c.restart_regime = RestartRegime::Bipop;
         Cmaes::new(c, seed).map_err(|e| Reported(format!("error: {e}")))
     };
     let score = |c: &[f64]| objective.evaluate(c, &SwingOptions::default()).ok().map(|e| e.objective);
