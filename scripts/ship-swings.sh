@@ -2,8 +2,10 @@
 # Re-optimises the shipped swings: every golfer with every club of the
 # reference scenario, and writes the controls into models/golfer6.swing.json.
 #
-# Pass 1: `gsim optimize` (CMA-ES with IPOP restarts, seed 1, default budget
-# unless BUDGET is set) for each golfer and club.
+# Pass 1: `gsim optimize` (CMA-ES with BIPOP restarts, seeds 1..SEEDS, default
+# 2, default budget unless BUDGET is set) for each golfer and club; the best
+# seed is kept (one CMA-ES run of 20000 evaluations lands in a worse basin
+# about one time in four).
 # Pass 2: the clubs of one golfer differ only in shaft stiffness, so the
 # optimum of one club is a good start for another: each golfer/club is
 # re-searched from the pass-1 controls of each of the golfer's other clubs
@@ -14,8 +16,9 @@
 # Run `gsim calibrate` first if the golfers' strengths changed, paste its
 # lines into models/golfer6.gmodel and rebuild.
 #
-#   scripts/ship-swings.sh            # ~10 minutes on 2 cores
-#   BUDGET=5000 REFINE=1000 scripts/ship-swings.sh
+#   scripts/ship-swings.sh            # ~20 minutes on 2 cores
+#   SEEDS=1 BUDGET=5000 REFINE=1000 scripts/ship-swings.sh
+#   FROM_SHIPPED=1 REFINE_SEED=2 scripts/ship-swings.sh   # pass 2 only, from the shipped controls
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --locked
@@ -27,18 +30,49 @@ if [[ -n "${BUDGET:-}" ]]; then budget=(--budget "$BUDGET"); fi
 refine=${REFINE:-3000}
 golfers=(slow medium fast)
 clubs=(flexible regular stiff rigid)
+if [[ -n "${FROM_SHIPPED:-}" ]]; then
+  # No pass 1: the shipped controls start pass 2, each combination's own
+  # included (after a small change of the model, e.g. a recalibration).
+  python3 - "$scenario" "$out" <<'PY'
+import json, pathlib, sys
+s = json.loads(pathlib.Path(sys.argv[1]).read_text())
+for key, controls in s["controls"].items():
+    golfer, club = key.split("/")
+    (pathlib.Path(sys.argv[2]) / f"{golfer}-{club}.json").write_text(json.dumps({"controls": controls}))
+PY
+  # The shipped swings compete too: a refinement may end below its start.
+  for golfer in "${golfers[@]}"; do
+    for club in "${clubs[@]}"; do
+      "$gsim" swing --golfer "$golfer" --club "$club" --json | python3 -c '
+import json, sys
+swing, controls = json.load(sys.stdin), json.load(open(sys.argv[1]))["controls"]
+print(json.dumps({k: swing[k] for k in ("golfer", "club", "objective", "clubhead_speed")} | {"controls": controls}))
+' "$out/$golfer-$club.json" > "$out/$golfer-$club.shipped.json"
+    done
+  done
+fi
 for golfer in "${golfers[@]}"; do
   for club in "${clubs[@]}"; do
-    echo "pass 1: $golfer/$club" >&2
-    "$gsim" optimize --golfer "$golfer" --club "$club" --method cmaes --seed 1 "${budget[@]}" --json > "$out/$golfer-$club.json"
+    [[ -n "${FROM_SHIPPED:-}" ]] && continue
+    for seed in $(seq 1 "${SEEDS:-2}"); do
+      echo "pass 1: $golfer/$club seed $seed" >&2
+      "$gsim" optimize --golfer "$golfer" --club "$club" --method cmaes --seed "$seed" "${budget[@]}" --json \
+        > "$out/$golfer-$club.seed-$seed.json"
+    done
+    # The best seed starts pass 2.
+    python3 - "$out/$golfer-$club.json" "$out/$golfer-$club".seed-*.json <<'PY'
+import json, pathlib, sys
+runs = [json.loads(pathlib.Path(f).read_text()) for f in sys.argv[2:]]
+pathlib.Path(sys.argv[1]).write_text(json.dumps(max(runs, key=lambda r: r["objective"])))
+PY
   done
 done
 for golfer in "${golfers[@]}"; do
   for club in "${clubs[@]}"; do
     for from in "${clubs[@]}"; do
-      [[ "$from" == "$club" ]] && continue
+      [[ "$from" == "$club" && -z "${FROM_SHIPPED:-}" ]] && continue
       echo "pass 2: $golfer/$club from the $from optimum" >&2
-      "$gsim" optimize --golfer "$golfer" --club "$club" --method cmaes --seed 1 --budget "$refine" \
+      "$gsim" optimize --golfer "$golfer" --club "$club" --method cmaes --seed "${REFINE_SEED:-1}" --budget "$refine" \
         --start "$out/$golfer-$from.json" --json > "$out/$golfer-$club.from-$from.json"
     done
   done
@@ -48,7 +82,7 @@ import json, pathlib, sys
 scenario, out = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
 s = json.loads(scenario.read_text())
 best = {}
-for f in sorted(out.glob("*.json")):
+for f in sorted(out.glob("*.*.json")):
     opt = json.loads(f.read_text())
     key = f"{opt['golfer']}/{opt['club']}"
     if key not in best or opt["objective"] > best[key][0]["objective"]:
