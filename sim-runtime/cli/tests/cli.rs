@@ -202,3 +202,26 @@ fn optimize_resumed_from_a_checkpoint_ends_as_an_uninterrupted_run() {
     assert_eq!(code, 1);
     assert!(err.contains("--resume needs --out DIR"), "{err}");
 }
+
+#[test]
+fn optimize_from_given_controls_refines_them() {
+    // The shipped controls, as `gsim swing --out` writes them.
+    let dir = scratch_dir("opt-start");
+    // The fast golfer: its optimum is interior (impact at 0.33 s), not on
+    // the t_max cliff of the medium one.
+    let (code, out, err) = gsim(&["swing", "--golfer", "fast", "--json", "--out", &dir.display().to_string()]);
+    assert_eq!(code, 0, "{err}");
+    let shipped = json(&out)["objective"].as_f64().unwrap();
+    let start = dir.join("controls.json").display().to_string();
+    let (code, out, err) = gsim(&["optimize", "--golfer", "fast", "--budget", "200", "--start", &start, "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let refined = json(&out)["objective"].as_f64().unwrap();
+    // A local search from an optimum stays near it.
+    assert!(refined > shipped - 0.5, "refined {refined} vs shipped {shipped}");
+    let (code, _, err) = gsim(&["optimize", "--method", "ga", "--start", &start]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--start works with --method cmaes"), "{err}");
+    let (code, _, err) = gsim(&["optimize", "--start", "/nonexistent/controls.json"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("cannot read"), "{err}");
+}
