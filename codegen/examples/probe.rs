@@ -26,7 +26,7 @@ fn main() {
         let mut regs = vec![0.0; tapes.full.scratch_len()];
         let mut out = vec![0.0; tapes.full.outputs.len()];
         tapes.full.eval(&inputs, &mut regs, &mut out);
-        println!("{}: tape build {:?}; rhs ops {} (tree {:.3e}); full ops {}", v.name, tt, tapes.rhs.arith_ops(), tapes.rhs.tree_ops, tapes.full.arith_ops());
+        println!("{}: tape build {:?}; rhs ops {}; full ops {} (as trees, without CSE: {:.3e})", v.name, tt, tapes.rhs.arith_ops(), tapes.full.arith_ops(), tapes.full.tree_ops);
         let nq = l.coordinates.len();
         let nu = l.speeds.len();
         println!("  udot {:?}", &out[nq..nq + nu]);
