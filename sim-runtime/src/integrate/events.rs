@@ -13,7 +13,7 @@
 //! restart cleanly from the returned state.
 
 use super::integrator::Integrator;
-use super::system::{IntegrationError, OdeSystem};
+use super::system::{IntegrationError, OdeSystem, check_times};
 
 /// Default time tolerance of event location, in the units of `t` (seconds).
 pub const DEFAULT_EVENT_TOLERANCE: f64 = 1e-12;
@@ -196,11 +196,7 @@ where
             got: y.len(),
         });
     }
-    if !t0.is_finite() || !t_end.is_finite() {
-        return Err(IntegrationError::InvalidArgument(
-            "t0 and t_end must be finite",
-        ));
-    }
+    check_times(t0, t_end)?;
     for ev in events.iter() {
         if ev.tolerance.is_nan() || ev.tolerance <= 0.0 {
             return Err(IntegrationError::InvalidArgument(

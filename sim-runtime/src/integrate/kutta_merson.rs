@@ -14,7 +14,7 @@
 use super::events::Observer;
 use super::hermite::hermite;
 use super::integrator::Integrator;
-use super::system::{IntegrationError, OdeSystem, Stats, check_dims, check_state, eval_rhs};
+use super::system::{IntegrationError, OdeSystem, Stats, check_dims, check_state, check_times, eval_rhs};
 
 /// The `COM` argument of KUTTA for an integration call.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -553,11 +553,7 @@ impl Integrator for KuttaMerson {
         t_end: f64,
     ) -> Result<(), IntegrationError> {
         check_dims(self.n, sys, y0)?;
-        if !t0.is_finite() || !t_end.is_finite() {
-            return Err(IntegrationError::InvalidArgument(
-                "t0 and t_end must be finite",
-            ));
-        }
+        check_times(t0, t_end)?;
         if self.integstp == 0.0 || !self.integstp.is_finite() {
             return Err(IntegrationError::InvalidArgument(
                 "INTEGSTP must be non-zero and finite",

@@ -17,7 +17,7 @@ use super::hermite::hermite;
 use super::integrator::Integrator;
 use super::iteration::IterationMatrix;
 use super::system::{
-    IntegrationError, OdeSystem, Quantity, Stats, UROUND, check_dims, check_state, error_norm,
+    IntegrationError, OdeSystem, Quantity, Stats, UROUND, check_dims, check_state, check_times, check_tolerances, error_norm,
     eval_rhs, first_non_finite, hinit,
 };
 
@@ -576,17 +576,8 @@ impl Integrator for Ros34Pw2 {
         t_end: f64,
     ) -> Result<(), IntegrationError> {
         check_dims(self.n, sys, y0)?;
-        if !t0.is_finite() || !t_end.is_finite() {
-            return Err(IntegrationError::InvalidArgument(
-                "t0 and t_end must be finite",
-            ));
-        }
-        let o = &self.opts;
-        if !(o.rtol >= 0.0 && o.atol >= 0.0 && o.rtol + o.atol > 0.0) {
-            return Err(IntegrationError::InvalidArgument(
-                "tolerances must be >= 0, not both 0",
-            ));
-        }
+        check_times(t0, t_end)?;
+        check_tolerances(self.opts.rtol, self.opts.atol)?;
         check_state(t0, y0)?;
         self.y.copy_from_slice(y0);
         self.y_prev.copy_from_slice(y0);

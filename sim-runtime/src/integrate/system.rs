@@ -286,6 +286,27 @@ pub(crate) fn check_state(t: f64, y: &[f64]) -> Result<(), IntegrationError> {
     }
 }
 
+/// Checks that an integration interval has finite ends.
+pub(crate) fn check_times(t0: f64, t_end: f64) -> Result<(), IntegrationError> {
+    if !t0.is_finite() || !t_end.is_finite() {
+        return Err(IntegrationError::InvalidArgument(
+            "t0 and t_end must be finite",
+        ));
+    }
+    Ok(())
+}
+
+/// Checks the tolerances of an adaptive method: both non-negative, not both
+/// zero.
+pub(crate) fn check_tolerances(rtol: f64, atol: f64) -> Result<(), IntegrationError> {
+    if !(rtol >= 0.0 && atol >= 0.0 && rtol + atol > 0.0) {
+        return Err(IntegrationError::InvalidArgument(
+            "tolerances must be >= 0, not both 0",
+        ));
+    }
+    Ok(())
+}
+
 /// Unit roundoff used in the step-size underflow test of the adaptive
 /// methods (the value of Hairer's codes).
 pub(crate) const UROUND: f64 = 2.3e-16;
