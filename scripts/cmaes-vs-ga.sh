@@ -7,18 +7,21 @@
 #
 #   scripts/cmaes-vs-ga.sh
 #   GA_BEST=38.445 SEEDS=4 scripts/cmaes-vs-ga.sh
+#   SCENARIO=my.swing.json scripts/cmaes-vs-ga.sh    # another scenario file
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --locked >&2
 gsim=./target/release/gsim
 out=$(mktemp -d)
+scenario=()
+if [[ -n "${SCENARIO:-}" ]]; then scenario=(--scenario "$SCENARIO"); fi
 if [[ -z "${GA_BEST:-}" ]]; then
-  "$gsim" optimize --method ga --seed 1 --out "$out/ga" --json > "$out/ga.json"
+  "$gsim" optimize "${scenario[@]}" --method ga --seed 1 --out "$out/ga" --json > "$out/ga.json"
   GA_BEST=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['objective'])" "$out/ga.json")
   echo "GA: $(python3 -c "import json,sys; d=json.load(open(sys.argv[1])); print(f\"objective {d['objective']:.4f} after {d['evaluations']} evaluations in {d['wall_s']:.0f} s\")" "$out/ga.json")"
 fi
 for seed in $(seq 1 "${SEEDS:-8}"); do
-  "$gsim" optimize --method cmaes --seed "$seed" --out "$out/cma-$seed" --json > "$out/cma-$seed.json"
+  "$gsim" optimize "${scenario[@]}" --method cmaes --seed "$seed" --out "$out/cma-$seed" --json > "$out/cma-$seed.json"
 done
 python3 - "$out" "$GA_BEST" "${SEEDS:-8}" <<'PY'
 import csv, json, pathlib, statistics, sys

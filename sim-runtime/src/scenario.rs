@@ -180,6 +180,12 @@ pub struct Scenario {
     /// actuator, or a control's own name (`"WRIST.onset"`) to override.
     #[serde(default)]
     pub bounds: BTreeMap<String, [f64; 2]>,
+    /// Controls every search holds at a value (s), by name; the others are
+    /// searched. The reference scenario fixes what §3.1.1 reports of the
+    /// thesis's optima (torso on from t = 0, torso and shoulder on to
+    /// impact), leaving the four genes of Appendix D.
+    #[serde(default)]
+    pub fixed: BTreeMap<String, f64>,
     /// Penalties of the objective.
     #[serde(default)]
     pub penalties: Vec<Penalty>,
@@ -296,27 +302,85 @@ pub fn control_names(info: &gsim_system::ModelInfo) -> Vec<String> {
     v
 }
 
-/// Lower and upper search bounds of each control (see
-/// [`Scenario::bounds`]); without an entry, `[0, t_max]`.
-pub fn control_bounds(info: &gsim_system::ModelInfo, scenario: &Scenario) -> Result<(Vec<f64>, Vec<f64>), ScenarioError> {
-    let names = control_names(info);
-    for k in scenario.bounds.keys() {
-        if k != "onset" && k != "duration" && !names.contains(k) {
-            return Err(ScenarioError::Unknown { model: info.name.clone(), what: "control (in bounds)", name: k.clone() });
+/// The controls a search varies, their bounds, and the values of the ones
+/// the scenario fixes: a searched vector has only the free controls, in
+/// [`control_names`] order, and [`SearchSpace::expand`] makes it whole.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchSpace {
+    /// Every control, free ones holding a placeholder.
+    template: Vec<f64>,
+    /// Indices of the free controls in the full vector.
+    free: Vec<usize>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+}
+
+impl SearchSpace {
+    /// The search space of `info`'s controls under `scenario`: bounds from
+    /// [`Scenario::bounds`] (without an entry, `[0, t_max]`), fixed values
+    /// from [`Scenario::fixed`].
+    pub fn new(info: &gsim_system::ModelInfo, scenario: &Scenario) -> Result<SearchSpace, ScenarioError> {
+        let names = control_names(info);
+        for k in scenario.bounds.keys() {
+            if k != "onset" && k != "duration" && !names.contains(k) {
+                return Err(ScenarioError::Unknown { model: info.name.clone(), what: "control (in bounds)", name: k.clone() });
+            }
         }
-    }
-    let mut lo = Vec::new();
-    let mut hi = Vec::new();
-    for n in &names {
-        let kind = if n.ends_with(".duration") { "duration" } else { "onset" };
-        let [l, h] = scenario.bounds.get(n).or_else(|| scenario.bounds.get(kind)).copied().unwrap_or([0.0, scenario.t_max]);
-        if !(l.is_finite() && h.is_finite() && l < h) {
-            return Err(ScenarioError::Format { path: "scenario".into(), message: format!("bounds of `{n}` must be finite with lower < upper, not [{l}, {h}]") });
+        for (k, v) in &scenario.fixed {
+            if !names.contains(k) {
+                return Err(ScenarioError::Unknown { model: info.name.clone(), what: "control (in fixed)", name: k.clone() });
+            }
+            if !(v.is_finite() && *v >= 0.0) {
+                return Err(ScenarioError::Format { path: "scenario".into(), message: format!("fixed `{k}` must be a time ≥ 0 s, not {v}") });
+            }
         }
-        lo.push(l);
-        hi.push(h);
+        let mut space = SearchSpace { template: Vec::new(), free: Vec::new(), lower: Vec::new(), upper: Vec::new() };
+        for (i, n) in names.iter().enumerate() {
+            if let Some(&v) = scenario.fixed.get(n) {
+                space.template.push(v);
+                continue;
+            }
+            let kind = if n.ends_with(".duration") { "duration" } else { "onset" };
+            let [l, h] = scenario.bounds.get(n).or_else(|| scenario.bounds.get(kind)).copied().unwrap_or([0.0, scenario.t_max]);
+            if !(l.is_finite() && h.is_finite() && l < h) {
+                return Err(ScenarioError::Format { path: "scenario".into(), message: format!("bounds of `{n}` must be finite with lower < upper, not [{l}, {h}]") });
+            }
+            space.template.push(l);
+            space.free.push(i);
+            space.lower.push(l);
+            space.upper.push(h);
+        }
+        if space.free.is_empty() {
+            return Err(ScenarioError::Format { path: "scenario".into(), message: "every control is fixed: nothing to search".into() });
+        }
+        Ok(space)
     }
-    Ok((lo, hi))
+
+    /// Number of free controls.
+    pub fn dimension(&self) -> usize {
+        self.free.len()
+    }
+
+    /// Lower and upper bounds of the free controls.
+    pub fn bounds(&self) -> (&[f64], &[f64]) {
+        (&self.lower, &self.upper)
+    }
+
+    /// The full control vector of a vector of free controls.
+    pub fn expand(&self, free: &[f64]) -> Vec<f64> {
+        assert_eq!(free.len(), self.free.len(), "one value per free control");
+        let mut full = self.template.clone();
+        for (&i, &v) in self.free.iter().zip(free) {
+            full[i] = v;
+        }
+        full
+    }
+
+    /// The free controls of a full control vector (the fixed ones dropped).
+    pub fn restrict(&self, full: &[f64]) -> Vec<f64> {
+        assert_eq!(full.len(), self.template.len(), "one value per control");
+        self.free.iter().map(|&i| full[i]).collect()
+    }
 }
 
 /// A control vector from named values; every control must be given.

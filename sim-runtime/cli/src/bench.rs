@@ -76,7 +76,7 @@ pub(crate) fn run(json: bool) -> Result<(), Reported> {
     }
     // One swing t = 0 → impact, compiled, default integrator: the shipped
     // controls of the default golfer and club.
-    let s = crate::swing::setup(None, None)?;
+    let s = crate::swing::setup(crate::swing::Pick::default())?;
     let controls = crate::swing::controls(&s, None)?;
     let swing = sim_runtime::swing::Swing::new(s.system, &s.scenario, s.constants.clone()).map_err(|e| Reported(format!("error: {e}")))?;
     let options = sim_runtime::swing::SwingOptions::default();

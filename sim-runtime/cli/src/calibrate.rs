@@ -11,23 +11,23 @@
 
 use crate::Reported;
 use crate::optimize::{SearchMethod, search};
-use crate::swing::{controls, setup};
+use crate::swing::{Pick, controls, setup};
 use serde_json::{Map, Value, json};
 
 /// Most optimisations per golfer.
 const MAX_STEPS: usize = 8;
 
 /// Runs `gsim calibrate`.
-pub(crate) fn run(method: SearchMethod, seed: u64, budget: Option<u64>, from_shipped: bool, json: bool) -> Result<(), Reported> {
+pub(crate) fn run(scenario: Option<&std::path::Path>, method: SearchMethod, seed: u64, budget: Option<u64>, from_shipped: bool, json: bool) -> Result<(), Reported> {
     if from_shipped && method != SearchMethod::Cmaes {
         return Err(Reported("error: --from-shipped works with --method cmaes".into()));
     }
-    let base = setup(None, None)?;
+    let base = setup(Pick { scenario, ..Pick::default() })?;
     let cal = base.scenario.calibration.clone().ok_or_else(|| Reported("error: the scenario has no `calibration`".into()))?;
     let mut results = Map::new();
     let mut lines = Vec::new();
     for (golfer, &target) in &cal.targets {
-        let mut s = setup(Some(golfer), Some(&cal.club))?;
+        let mut s = setup(Pick { scenario, golfer: Some(golfer), club: Some(&cal.club) })?;
         let info = s.system.info();
         let k = info.constant(&cal.constant).ok_or_else(|| Reported(format!("error: calibration: model `{}` has no constant `{}`", info.name, cal.constant)))?;
         let set = s.scenario.golfers.get(golfer).cloned().unwrap_or_default();

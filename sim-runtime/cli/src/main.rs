@@ -92,6 +92,9 @@ enum Command {
     Calibrate {
         #[command(flatten)]
         search: Search,
+        /// A scenario file in place of models/golfer6.swing.json (its models must be bundled).
+        #[arg(long, value_name = "FILE")]
+        scenario: Option<PathBuf>,
         /// Start every CMA-ES search at the golfer's shipped controls (a local refinement: minutes, not a fresh search).
         #[arg(long)]
         from_shipped: bool,
@@ -116,6 +119,15 @@ struct Who {
     /// Club: flexible, regular, stiff or rigid (default: the scenario's).
     #[arg(long)]
     club: Option<String>,
+    /// A scenario file (golfers, clubs, penalties, shipped controls; its models must be bundled) in place of models/golfer6.swing.json.
+    #[arg(long, value_name = "FILE")]
+    scenario: Option<PathBuf>,
+}
+
+impl Who {
+    fn pick(&self) -> swing::Pick<'_> {
+        swing::Pick { scenario: self.scenario.as_deref(), golfer: self.golfer.as_deref(), club: self.club.as_deref() }
+    }
 }
 
 /// How controls are searched.
@@ -143,11 +155,10 @@ fn main() -> ExitCode {
         Command::Codegen { file } => codegen_cmd(&file),
         Command::Bench { json } => bench::run(json),
         Command::Swing { who, controls, out, json, thesis_integrator } => {
-            swing::run(who.golfer.as_deref(), who.club.as_deref(), controls.as_deref(), out.as_deref(), json, thesis_integrator)
+            swing::run(&who.pick(), controls.as_deref(), out.as_deref(), json, thesis_integrator)
         }
         Command::Optimize { who, search, out, resume, start, json } => optimize::run(&optimize::Request {
-            golfer: who.golfer.as_deref(),
-            club: who.club.as_deref(),
+            who: who.pick(),
             method: search.method,
             seed: search.seed,
             budget: search.budget,
@@ -156,8 +167,8 @@ fn main() -> ExitCode {
             start: start.as_deref(),
             json,
         }),
-        Command::Calibrate { search, from_shipped, json } => {
-            calibrate::run(search.method, search.seed, search.budget, from_shipped, json)
+        Command::Calibrate { search, scenario, from_shipped, json } => {
+            calibrate::run(scenario.as_deref(), search.method, search.seed, search.budget, from_shipped, json)
         }
     };
     match result {

@@ -11,7 +11,7 @@ use serde::de::DeserializeOwned;
 use serde_json::{Map, Value, json};
 use sim_runtime::objective::Objective;
 use sim_runtime::optimize::{Bounds, Cmaes, CmaesConfig, GaConfig, GeneticAlgorithm, Optimizer, Report, RestartRegime, Runner};
-use sim_runtime::scenario::{control_bounds, control_names};
+use sim_runtime::scenario::{SearchSpace, control_names};
 use sim_runtime::swing::{Swing, SwingOptions};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -49,8 +49,7 @@ const START_SIGMA: f64 = 0.05;
 
 /// What `optimize` was asked to do.
 pub(crate) struct Request<'a> {
-    pub(crate) golfer: Option<&'a str>,
-    pub(crate) club: Option<&'a str>,
+    pub(crate) who: crate::swing::Pick<'a>,
     pub(crate) method: SearchMethod,
     pub(crate) seed: u64,
     pub(crate) budget: Option<u64>,
@@ -74,7 +73,7 @@ pub(crate) struct Found {
 /// Runs `gsim optimize`.
 pub(crate) fn run(r: &Request<'_>) -> Result<(), Reported> {
     let start = Instant::now();
-    let s = setup(r.golfer, r.club)?;
+    let s = setup(r.who)?;
     let checkpoint = match (r.out, r.resume) {
         (Some(dir), _) => {
             std::fs::create_dir_all(dir).map_err(|e| Reported(format!("error: cannot create {}: {e}", dir.display())))?;
@@ -152,8 +151,12 @@ pub(crate) fn search(
     let info = s.system.info();
     let swing = Swing::new(s.system, &s.scenario, s.constants.clone()).map_err(|e| Reported(format!("error: {e}")))?;
     let objective = Objective::new(swing, &s.scenario).map_err(|e| Reported(format!("error: {e}")))?;
-    let (lo, hi) = control_bounds(info, &s.scenario).map_err(|e| Reported(format!("error: {e}")))?;
-    let bounds = Bounds::new(lo.clone(), hi.clone()).map_err(|e| Reported(format!("error: control bounds: {e}")))?;
+    // The optimisers see the free controls only; every simulation gets them
+    // expanded with the fixed ones.
+    let space = SearchSpace::new(info, &s.scenario).map_err(|e| Reported(format!("error: {e}")))?;
+    let (lo, hi) = space.bounds();
+    let bounds = Bounds::new(lo.to_vec(), hi.to_vec()).map_err(|e| Reported(format!("error: control bounds: {e}")))?;
+    let start = start.map(|x| space.restrict(x));
     let ga = || {
         let mut c = GaConfig::thesis(lo.len());
         // The thesis's initial genes, [0, 0.25] s, inside the bounds.
@@ -164,9 +167,9 @@ pub(crate) fn search(
     };
     let cmaes = || {
         let mut c = CmaesConfig::in_bounds(bounds.clone()).map_err(|e| Reported(format!("error: {e}")))?;
-        if let Some(x0) = start {
-            c.mean = x0.iter().zip(lo.iter().zip(&hi)).map(|(x, (l, h))| x.clamp(*l, *h)).collect();
-            c.sigma = lo.iter().zip(&hi).map(|(l, h)| START_SIGMA * (h - l)).collect();
+        if let Some(x0) = &start {
+            c.mean = x0.iter().zip(lo.iter().zip(hi)).map(|(x, (l, h))| x.clamp(*l, *h)).collect();
+            c.sigma = lo.iter().zip(hi).map(|(l, h)| START_SIGMA * (h - l)).collect();
             c.tol_x = 1e-11 * c.sigma.iter().copied().fold(0.0, f64::max);
         }
         // Clubhead speeds are worth 1e-4 m/s, not 1e-12.
@@ -176,7 +179,7 @@ pub(crate) fn search(
         c.restart_regime = RestartRegime::Bipop;
         Cmaes::new(c, seed).map_err(|e| Reported(format!("error: {e}")))
     };
-    let score = |c: &[f64]| objective.evaluate(c, &SwingOptions::default()).ok().map(|e| e.objective);
+    let score = |c: &[f64]| objective.evaluate(&space.expand(c), &SwingOptions::default()).ok().map(|e| e.objective);
     let bar = progress.then(|| {
         let b = ProgressBar::new(0);
         b.set_style(
@@ -195,8 +198,9 @@ pub(crate) fn search(
     }
     let (report, seed) = report;
     let best = report.best.clone().ok_or_else(|| Reported("error: every simulation of the search failed".into()))?;
-    let e = objective.evaluate(&best.x, &SwingOptions::default()).map_err(|e| Reported(format!("error: the best controls no longer simulate: {e}")))?;
-    Ok(Found { controls: best.x, objective: e.objective, speed: e.speed, evaluations: report.evaluations, seed, report })
+    let controls = space.expand(&best.x);
+    let e = objective.evaluate(&controls, &SwingOptions::default()).map_err(|e| Reported(format!("error: the best controls no longer simulate: {e}")))?;
+    Ok(Found { controls, objective: e.objective, speed: e.speed, evaluations: report.evaluations, seed, report })
 }
 
 /// Runs one optimiser type to its budget, from scratch or from a checkpoint.

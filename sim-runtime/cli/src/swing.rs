@@ -21,12 +21,25 @@ pub(crate) struct Setup {
     pub(crate) club: String,
 }
 
-/// The reference scenario with a golfer and club.
-pub(crate) fn setup(golfer: Option<&str>, club: Option<&str>) -> Result<Setup, Reported> {
-    let scenario: Scenario = serde_json::from_str(models::GOLFER6_SWING)
-        .map_err(|e| Reported(format!("error: models/golfer6.swing.json: {e}")))?;
-    let golfer = golfer.unwrap_or(&scenario.default_golfer).to_string();
-    let club = club.unwrap_or(&scenario.default_club).to_string();
+/// A scenario (the bundled one unless a file is named), a golfer and a club.
+#[derive(Clone, Copy, Default)]
+pub(crate) struct Pick<'a> {
+    pub(crate) scenario: Option<&'a Path>,
+    pub(crate) golfer: Option<&'a str>,
+    pub(crate) club: Option<&'a str>,
+}
+
+/// The scenario with a golfer and club.
+pub(crate) fn setup(pick: Pick<'_>) -> Result<Setup, Reported> {
+    let scenario: Scenario = match pick.scenario {
+        None => serde_json::from_str(models::GOLFER6_SWING).map_err(|e| Reported(format!("error: models/golfer6.swing.json: {e}")))?,
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| Reported(format!("error: cannot read {}: {e}", p.display())))?;
+            serde_json::from_str(&text).map_err(|e| Reported(format!("error: {}: {e}", p.display())))?
+        }
+    };
+    let golfer = pick.golfer.unwrap_or(&scenario.default_golfer).to_string();
+    let club = pick.club.unwrap_or(&scenario.default_club).to_string();
     let file = scenario.model_file(&club).map_err(|e| Reported(format!("error: {e}")))?;
     let bundled = models::find(Path::new(file)).ok_or_else(|| Reported(format!("error: the scenario's model `{file}` is not bundled")))?;
     let system = bundled.system;
@@ -73,8 +86,8 @@ pub(crate) fn swing_json(m: &SwingMetrics, e: &Evaluation, scenario: &Scenario, 
 }
 
 /// Runs `gsim swing`.
-pub(crate) fn run(golfer: Option<&str>, club: Option<&str>, controls_file: Option<&Path>, out: Option<&Path>, json: bool, thesis: bool) -> Result<(), Reported> {
-    let s = setup(golfer, club)?;
+pub(crate) fn run(pick: &Pick<'_>, controls_file: Option<&Path>, out: Option<&Path>, json: bool, thesis: bool) -> Result<(), Reported> {
+    let s = setup(*pick)?;
     let controls = controls(&s, controls_file)?;
     let swing = Swing::new(s.system, &s.scenario, s.constants.clone()).map_err(|e| Reported(format!("error: {e}")))?;
     let objective = Objective::new(swing, &s.scenario).map_err(|e| Reported(format!("error: {e}")))?;

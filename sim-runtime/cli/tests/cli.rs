@@ -225,3 +225,32 @@ fn optimize_from_given_controls_refines_them() {
     assert_eq!(code, 1);
     assert!(err.contains("cannot read"), "{err}");
 }
+
+#[test]
+fn optimize_holds_the_scenarios_fixed_controls() {
+    // The bundled scenario searches the four genes of Appendix D: torso on
+    // from t = 0, torso and shoulder on to impact.
+    let (code, out, err) = gsim(&["optimize", "--budget", "60", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let c = &json(&out)["controls"];
+    assert_eq!(c["TORSO.onset"], 0.0);
+    assert_eq!(c["TORSO.duration"], 0.5);
+    assert_eq!(c["SHOULDER.duration"], 0.5);
+    // A scenario file that frees them searches all seven.
+    let mut scenario = json(&std::fs::read_to_string(models().join("golfer6.swing.json")).unwrap());
+    scenario.as_object_mut().unwrap().remove("fixed");
+    let free = scratch("free.json", &scenario.to_string());
+    let (code, out, err) = gsim(&["optimize", "--scenario", &free, "--budget", "60", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let c = &json(&out)["controls"];
+    assert_ne!(c["TORSO.duration"], 0.5, "{out}");
+    // A fixed control the model does not have is named.
+    scenario["fixed"] = serde_json::json!({ "TORSO.offset": 0.0 });
+    let bad = scratch("bad-fixed.json", &scenario.to_string());
+    let (code, _, err) = gsim(&["optimize", "--scenario", &bad, "--budget", "60"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("unknown control (in fixed) `TORSO.offset`"), "{err}");
+    let (code, _, err) = gsim(&["swing", "--scenario", "/nonexistent/scenario.json"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("cannot read /nonexistent/scenario.json"), "{err}");
+}
