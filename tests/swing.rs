@@ -188,6 +188,12 @@ fn shipped_controls_give_a_proper_swing_for_every_golfer_and_club() {
                 }
             }
             assert!(m.clubhead_speed > 25.0, "{golfer}/{club}: {} m/s", m.clubhead_speed);
+            // The scenario's fixed controls hold, and the optimum is
+            // interior: impact well before the horizon t_max.
+            for (name, v) in &g.scenario.fixed {
+                assert_eq!(named.get(name), Some(v), "{golfer}/{club}: fixed control {name}");
+            }
+            assert!(m.impact_time < g.scenario.t_max - 0.02, "{golfer}/{club}: impact at {} s, t_max {}", m.impact_time, g.scenario.t_max);
         }
     }
 }

@@ -207,8 +207,8 @@ fn optimize_resumed_from_a_checkpoint_ends_as_an_uninterrupted_run() {
 fn optimize_from_given_controls_refines_them() {
     // The shipped controls, as `gsim swing --out` writes them.
     let dir = scratch_dir("opt-start");
-    // The fast golfer: its optimum is interior (impact at 0.33 s), not on
-    // the t_max cliff of the medium one.
+    // The fast golfer: impact well before t_max (0.26 s), so a small step
+    // from its optimum does not lose the impact.
     let (code, out, err) = gsim(&["swing", "--golfer", "fast", "--json", "--out", &dir.display().to_string()]);
     assert_eq!(code, 0, "{err}");
     let shipped = json(&out)["objective"].as_f64().unwrap();
