@@ -33,10 +33,7 @@ pub(crate) struct Pick<'a> {
 pub(crate) fn setup(pick: Pick<'_>) -> Result<Setup, Reported> {
     let scenario: Scenario = match pick.scenario {
         None => serde_json::from_str(models::GOLFER6_SWING).map_err(|e| Reported(format!("error: models/golfer6.swing.json: {e}")))?,
-        Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| Reported(format!("error: cannot read {}: {e}", p.display())))?;
-            serde_json::from_str(&text).map_err(|e| Reported(format!("error: {}: {e}", p.display())))?
-        }
+        Some(p) => Scenario::read(p).map_err(|e| Reported(format!("error: {e}")))?,
     };
     let golfer = pick.golfer.unwrap_or(&scenario.default_golfer).to_string();
     let club = pick.club.unwrap_or(&scenario.default_club).to_string();
