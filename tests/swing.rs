@@ -41,7 +41,7 @@ fn default_method_gives_the_clubhead_speed_of_a_tight_reference() {
     let default = run(&g, Method::DEFAULT);
     let (v_ref, v) = (speed(&g, &reference), speed(&g, &default));
     // Global error of a tolerance-controlled method: a small multiple of
-    // the relative tolerance asked (1e-4); measured 1.3e-4 on this swing.
+    // the relative tolerance asked (1e-4); measured 1.1e-4 on this swing.
     assert!((v - v_ref).abs() < 2.0 * DEFAULT_RTOL * v_ref, "default {v} vs reference {v_ref} m/s");
     let (t_ref, t) = (reference.impact.unwrap().t, default.impact.unwrap().t);
     assert!((t - t_ref).abs() < 1e-5, "impact at {t} vs {t_ref} s");
