@@ -158,7 +158,7 @@ pub(crate) fn search(
     let bounds = Bounds::new(lo.to_vec(), hi.to_vec()).map_err(|e| Reported(format!("error: control bounds: {e}")))?;
     let start = start.map(|x| space.restrict(x));
     let ga = || {
-        let mut c = GaConfig::thesis(lo.len());
+        let mut c = GaConfig::thesis(space.dimension());
         // The thesis's initial genes, [0, 0.25] s, inside the bounds.
         c.init_lower = lo.iter().map(|l| l.max(0.0)).collect();
         c.init_upper = hi.iter().zip(&c.init_lower).map(|(h, l)| h.min(0.25).max(*l)).collect();
