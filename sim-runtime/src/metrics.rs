@@ -5,14 +5,15 @@
 //! - **clubhead speed**: horizontal speed along the target line at impact
 //!   (`HEADSPEED = V_P7_N · N1`);
 //! - **lead / lag, toe-up / toe-down deflection** (§2.1.2): the shaft tip P6
-//!   relative to the rigid grip line, `LEAD = (P2 - P6)·C3`,
+//!   relative to the rigid grip line, towards the face
+//!   (`FACELEAD = (P6 - P2)·C3`, which is minus Appendix C's `LEAD`) and
 //!   `DROOP = (P2 - P6)·C2` — lead and toe-up positive, lag and toe-down
 //!   negative, as in Table 3.1.2.1; maxima are extremes over the swing up to
 //!   impact (max lag and max toe-down are the most negative values);
-//! - **kick velocity** (§3.1.2): the rate of lead deflection, `d(LEAD)/dt`;
+//! - **kick velocity** (§3.1.2): the rate of lead deflection, `d(FACELEAD)/dt`;
 //! - **dynamic loft and dynamic close** (§2.3.4): the face's elevation and
-//!   deviation against the target at impact, minus those of the same pose with
-//!   the shaft straight (shaft joint angles zero);
+//!   closing (`FACECLOSE = -DEV`) against the target at impact, minus those of
+//!   the same pose with the shaft straight (shaft joint angles zero);
 //! - **swing plane** (§3.3.1.3): the plane through the shaft (grip to tip) and
 //!   the clubhead's velocity; its angle from the horizontal, measured as the
 //!   thesis reports it, from the right horizontal (so a plane 50° above the

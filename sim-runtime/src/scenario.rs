@@ -60,7 +60,7 @@ pub struct MetricOutputs {
     pub droop: String,
     /// Rate of lead deflection.
     pub kick: String,
-    /// Face elevation (loft side) and deviation (close side) against the target.
+    /// Face elevation (positive: lofted) and deviation (positive: closed) against the target.
     pub elev: String,
     /// See `elev`.
     pub dev: String,
