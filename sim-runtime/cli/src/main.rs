@@ -11,6 +11,7 @@ mod bench;
 mod calibrate;
 mod eval;
 mod optimize;
+mod reproduce;
 mod state;
 mod swing;
 
@@ -102,6 +103,17 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run the thesis's chapter-3 experiments and write a report (REPORT.md, CSV, plots), each number beside the thesis's.
+    Reproduce {
+        /// Use the shipped controls instead of optimising every swing afresh (seconds instead of minutes).
+        #[arg(long)]
+        quick: bool,
+        /// Folder of the report.
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        search: Search,
+    },
     /// Time the hot paths on this machine.
     Bench {
         /// Print BENCH JSON.
@@ -145,6 +157,7 @@ struct Search {
 }
 
 /// A failure already rendered for the user.
+#[derive(Debug)]
 pub(crate) struct Reported(pub(crate) String);
 
 fn main() -> ExitCode {
@@ -166,6 +179,13 @@ fn main() -> ExitCode {
             resume,
             start: start.as_deref(),
             json,
+        }),
+        Command::Reproduce { quick, out, search } => reproduce::run(&reproduce::Request {
+            quick,
+            out: &out,
+            method: search.method,
+            seed: search.seed,
+            budget: search.budget,
         }),
         Command::Calibrate { search, scenario, from_shipped, json } => {
             calibrate::run(scenario.as_deref(), search.method, search.seed, search.budget, from_shipped, json)

@@ -3,7 +3,7 @@
 
 use crate::Reported;
 use serde_json::{Map, Value, json};
-use sim_runtime::metrics::{SwingMetrics, measure, rows};
+use sim_runtime::metrics::{Row, SwingMetrics, measure, rows};
 use sim_runtime::objective::{Evaluation, Objective};
 use sim_runtime::scenario::{Scenario, control_names, control_vector};
 use sim_runtime::swing::{Method, Swing, SwingOptions};
@@ -82,21 +82,40 @@ pub(crate) fn swing_json(m: &SwingMetrics, e: &Evaluation, scenario: &Scenario, 
     v
 }
 
+/// One recorded, scored and measured swing.
+pub(crate) struct Simulated {
+    /// The score.
+    pub(crate) eval: Evaluation,
+    /// Every recorded step, evaluated.
+    pub(crate) rows: Vec<Row>,
+    /// Table 3.1.2.1's quantities and the others of chapter 3.
+    pub(crate) metrics: SwingMetrics,
+}
+
+/// Simulates one swing of `s` with `controls`, recording it, and measures it.
+pub(crate) fn simulate(s: &Setup, controls: &[f64], method: Method) -> Result<Simulated, Reported> {
+    let swing = Swing::new(s.system, &s.scenario, s.constants.clone()).map_err(|e| Reported(format!("error: {e}")))?;
+    let objective = Objective::new(swing, &s.scenario).map_err(|e| Reported(format!("error: {e}")))?;
+    let eval = objective
+        .evaluate(controls, &SwingOptions { method, record: true })
+        .map_err(|e| Reported(format!("error: the swing of golfer `{}` with club `{}` failed: {e}", s.golfer, s.club)))?;
+    let windows = objective.windows(controls).map_err(|e| Reported(format!("error: {e}")))?;
+    let rows = rows(objective.swing(), &windows, &eval.result);
+    let metrics = measure(objective.swing(), &s.scenario, &eval.result, &rows).map_err(|e| {
+        Reported(format!(
+            "error: golfer `{}` with club `{}`: {e} (t_max = {} s; penalty {:.3}, objective {:.3})",
+            s.golfer, s.club, s.scenario.t_max, eval.penalty, eval.objective
+        ))
+    })?;
+    Ok(Simulated { eval, rows, metrics })
+}
+
 /// Runs `gsim swing`.
 pub(crate) fn run(pick: &Pick<'_>, controls_file: Option<&Path>, out: Option<&Path>, json: bool, thesis: bool) -> Result<(), Reported> {
     let s = setup(*pick)?;
     let controls = controls(&s, controls_file)?;
-    let swing = Swing::new(s.system, &s.scenario, s.constants.clone()).map_err(|e| Reported(format!("error: {e}")))?;
-    let objective = Objective::new(swing, &s.scenario).map_err(|e| Reported(format!("error: {e}")))?;
     let method = if thesis { Method::THESIS } else { Method::DEFAULT };
-    let eval = objective
-        .evaluate(&controls, &SwingOptions { method, record: true })
-        .map_err(|e| Reported(format!("error: the swing failed: {e}")))?;
-    let windows = objective.windows(&controls).expect("validated");
-    let rows = rows(objective.swing(), &windows, &eval.result);
-    let metrics = measure(objective.swing(), &s.scenario, &eval.result, &rows).map_err(|e| {
-        Reported(format!("error: {e} (t_max = {} s; penalty {:.3}, objective {:.3})", s.scenario.t_max, eval.penalty, eval.objective))
-    })?;
+    let Simulated { eval, rows, metrics } = simulate(&s, &controls, method)?;
     let sj = swing_json(&metrics, &eval, &s.scenario, &s.golfer, &s.club);
     if let Some(dir) = out {
         std::fs::create_dir_all(dir).map_err(|e| Reported(format!("error: cannot create {}: {e}", dir.display())))?;
@@ -130,7 +149,7 @@ fn print_summary(m: &SwingMetrics, e: &Evaluation, s: &Setup, out: Option<&Path>
     println!("  lead                {:8.2} cm    (max {:.2}, max lag {:.2})", m.lead_cm, m.max_lead_cm, m.max_lag_cm);
     println!("  toe-up/down         {:8.2} cm    (max toe-down {:.2}; max toe-up {:.2} at {:.3} s)", m.toe_down_cm, m.max_toe_down_cm, m.max_toe_up_cm, m.time_to_max_toe_up);
     println!("  dynamic loft        {:8.2} deg   dynamic close {:.2} deg", m.dynamic_loft_deg, m.dynamic_close_deg);
-    println!("  face                {:8.2} deg elevation, {:.2} deg deviation; miss {:.2} cm", m.face_elevation_deg, m.face_deviation_deg, m.miss_distance_cm);
+    println!("  face                {:8.2} deg elevation, {:.2} deg closed; miss {:.2} cm", m.face_elevation_deg, m.face_deviation_deg, m.miss_distance_cm);
     println!("  swing plane         {:8.1} deg at impact (max {:.1} at {:.3} s)", m.swing_plane_deg, m.max_swing_plane_deg, m.time_to_max_swing_plane);
     println!("  radial grip force   {:8.1} N at impact (max {:.1} at {:.3} s)", m.radial_force, m.max_radial_force, m.time_to_max_radial_force);
     let phases: Vec<String> = m.phases.iter().map(|(v, t)| format!("{v}@{t:.3}")).collect();

@@ -111,7 +111,7 @@ fn eval_reads_a_state_and_rejects_what_does_not_fit() {
 
 #[test]
 fn every_command_has_help() {
-    for cmd in ["check", "eval", "codegen", "swing", "optimize", "calibrate", "bench"].map(|c| vec![c, "--help"]).into_iter().chain([vec!["--help"]]) {
+    for cmd in ["check", "eval", "codegen", "swing", "optimize", "calibrate", "reproduce", "bench"].map(|c| vec![c, "--help"]).into_iter().chain([vec!["--help"]]) {
         let (code, out, _) = gsim(&cmd);
         assert_eq!(code, 0);
         assert!(out.contains("Usage"), "{out}");
@@ -253,4 +253,60 @@ fn optimize_holds_the_scenarios_fixed_controls() {
     let (code, _, err) = gsim(&["swing", "--scenario", "/nonexistent/scenario.json"]);
     assert_eq!(code, 1);
     assert!(err.contains("cannot read /nonexistent/scenario.json"), "{err}");
+}
+
+/// The `ours` column of a report CSV row whose first fields are `key`.
+fn csv_value(csv: &str, key: &str) -> f64 {
+    let line = csv.lines().find(|l| l.starts_with(key)).unwrap_or_else(|| panic!("no row `{key}` in\n{csv}"));
+    line[key.len()..].split(',').nth(1).unwrap().parse().unwrap()
+}
+
+#[test]
+fn reproduce_quick_reports_the_shipped_swings_beside_the_thesis() {
+    let dir = scratch_dir("reproduce");
+    let (code, out, err) = gsim(&["reproduce", "--quick", "--out", &dir.display().to_string()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("REPORT.md"), "{out}");
+    let report = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
+    for heading in ["## Table 3.1.2.1", "## Table 3.2.1.1", "## §3.1.3", "## §3.2.2", "## §3.1.1", "## Reaching the ball", "## Not reproduced"] {
+        assert!(report.contains(heading), "REPORT.md lacks `{heading}`:\n{report}");
+    }
+    // The thesis's value stands beside ours.
+    assert!(report.contains("(44.98)"), "{report}");
+    for f in ["table_3_1_2_1.csv", "table_3_2_1_1.csv", "stiffness_sweep.csv", "com_position.csv", "ball_reach.csv", "controls.json"]
+        .into_iter()
+        .map(String::from)
+        .chain(["stiffness_sweep_slow", "stiffness_sweep_medium", "stiffness_sweep_fast", "com_L13", "com_L14"].iter().flat_map(|p| [format!("{p}.png"), format!("{p}.svg")]))
+    {
+        let len = std::fs::metadata(dir.join(&f)).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 30, "{f} missing or empty");
+    }
+    // Its numbers are those of the swings themselves.
+    let (code, swing, err) = gsim(&["swing", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let swing = json(&swing);
+    let table = std::fs::read_to_string(dir.join("table_3_1_2_1.csv")).unwrap();
+    assert_eq!(csv_value(&table, "clubhead_speed,medium,regular"), swing["clubhead_speed"].as_f64().unwrap());
+    assert_eq!(csv_value(&table, "lead_cm,medium,regular"), swing["lead_cm"].as_f64().unwrap());
+    // At 100 % of Club-Regular's stiffness the sweep replays the regular swing.
+    let sweep = std::fs::read_to_string(dir.join("stiffness_sweep.csv")).unwrap();
+    let at100: f64 = sweep.lines().find(|l| l.starts_with("medium,100,")).unwrap().split(',').nth(2).unwrap().parse().unwrap();
+    assert!((at100 - swing["clubhead_speed"].as_f64().unwrap()).abs() < 1e-9, "{at100}");
+    assert_eq!(sweep.lines().filter(|l| l.starts_with("medium,")).count(), 101);
+    // The centre of mass where it is: the regular swing again.
+    let com = std::fs::read_to_string(dir.join("com_position.csv")).unwrap();
+    let normal: f64 = com.lines().find(|l| l.starts_with("L14,normal,")).unwrap().split(',').nth(3).unwrap().parse().unwrap();
+    assert!((normal - swing["lead_cm"].as_f64().unwrap()).abs() < 1e-9, "{normal}");
+    // No pose reaches the ball at the torso angle of any shipped impact.
+    let reach = std::fs::read_to_string(dir.join("ball_reach.csv")).unwrap();
+    assert_eq!(reach.lines().count(), 13, "{reach}");
+    for row in reach.lines().skip(1) {
+        let closest: f64 = row.split(',').nth(3).unwrap().parse().unwrap();
+        assert!(closest > 1.0, "{row}");
+    }
+    // A report needs a folder it can write.
+    let file = scratch("not-a-folder", "");
+    let (code, _, err) = gsim(&["reproduce", "--quick", "--out", &file]);
+    assert_eq!(code, 1);
+    assert!(err.starts_with("error: cannot create"), "{err}");
 }

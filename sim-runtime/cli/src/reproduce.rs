@@ -1,0 +1,529 @@
+//! `gsim reproduce`: the experiments of the thesis's chapter 3 on the
+//! reference model, written as a report (`REPORT.md`), one CSV per
+//! experiment and plots, each number beside the thesis's.
+//!
+//! - Table 3.1.2.1: the nine optimised swings (three golfers, three flexible
+//!   clubs) and their shaft-bending measures;
+//! - Table 3.2.1.1: the rigid club against each golfer's fastest flexible one;
+//! - §3.1.3 (Figs 3.1.3.1–3): each golfer's Club-Regular swing replayed with
+//!   the shaft stiffness from 50 to 150 % of Club-Regular's;
+//! - §3.2.2 (Figs 3.2.2.1–2): the clubhead's centre of mass normal, in line
+//!   with the shaft and reversed, on Golfer-Medium's Club-Regular swing;
+//! - §3.1.1, §3.2.3, §3.3.1.3: that swing's timing, radial grip force and
+//!   swing plane;
+//! - and, ours, how close the clubhead can come to the ball at all, pose by
+//!   pose, at the torso angle of each impact.
+//!
+//! `--quick` uses the shipped controls (seconds); without it every swing is
+//! optimised afresh with `gsim optimize`'s search and seed (minutes).
+
+use crate::Reported;
+use crate::optimize::{SearchMethod, search};
+use crate::swing::{Pick, Setup, Simulated, controls, setup, simulate};
+use serde_json::{Map, Value, json};
+use sim_runtime::objective::Objective;
+use sim_runtime::report::write_line_plot;
+use sim_runtime::scenario::control_names;
+use sim_runtime::swing::{Method, Swing, SwingOptions};
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// The thesis's golfers and flexible clubs, in its tables' order, and the
+/// rigid club of Table 3.2.1.1: names of the reference scenario.
+const GOLFERS: [&str; 3] = ["slow", "medium", "fast"];
+const CLUBS: [&str; 3] = ["flexible", "regular", "stiff"];
+const RIGID: &str = "rigid";
+/// The club whose stiffness §3.1.3 scales, and the pairing of §§3.1.1, 3.2.2–3.3.1.3.
+const REGULAR: &str = "regular";
+const MEDIUM: &str = "medium";
+
+/// Table 3.1.2.1: SWING JSON key, row label, and the thesis's values in the
+/// order slow flexible/regular/stiff, medium ..., fast ....
+const TABLE_3_1_2_1: [(&str, &str, [f64; 9]); 12] = [
+    ("clubhead_speed", "Clubhead speed (m/s)", [38.02, 38.05, 37.98, 44.96, 44.98, 45.04, 52.94, 52.96, 52.94]),
+    ("kick_velocity", "Kick velocity (m/s)", [5.04, 4.84, 4.89, 7.14, 6.95, 6.88, 10.51, 9.65, 9.55]),
+    ("max_kick_velocity", "Max kick velocity (m/s)", [5.07, 4.88, 4.91, 7.19, 6.98, 6.89, 10.52, 9.68, 9.56]),
+    ("lead_cm", "Lead (cm)", [5.83, 5.78, 5.74, 6.57, 6.25, 6.03, 7.20, 6.87, 6.66]),
+    ("max_lead_cm", "Max lead (cm)", [5.83, 5.78, 5.74, 6.57, 6.25, 6.03, 7.20, 6.87, 6.66]),
+    ("toe_down_cm", "Toe-down (cm)", [-1.98, -1.95, -1.79, -2.25, -2.26, -2.11, -2.49, -2.54, -2.42]),
+    ("max_toe_down_cm", "Max toe-down (cm)", [-1.98, -1.96, -1.80, -2.25, -2.27, -2.12, -2.50, -2.55, -2.45]),
+    ("dynamic_loft_deg", "Dynamic loft (deg)", [4.68, 4.62, 4.42, 5.47, 5.20, 4.82, 6.27, 5.97, 5.54]),
+    ("dynamic_close_deg", "Dynamic close (deg)", [4.19, 4.15, 4.01, 4.75, 4.49, 4.23, 5.17, 4.97, 4.65]),
+    ("max_lag_cm", "Max lag (cm)", [-3.00, -2.82, -2.70, -3.67, -3.62, -3.43, -4.79, -4.40, -4.28]),
+    ("max_toe_up_cm", "Max toe-up (cm)", [8.37, 8.60, 7.19, 8.72, 10.2, 9.59, 10.69, 10.09, 9.74]),
+    ("time_to_max_toe_up", "Time to max toe-up (s)", [0.159, 0.145, 0.146, 0.096, 0.137, 0.129, 0.096, 0.094, 0.133]),
+];
+
+/// Table 3.2.1.1 per golfer: rigid-club speed, the fastest flexible club and
+/// its speed (the thesis prints 52.96 for Golfer-Fast's flexible club, which
+/// Table 3.1.2.1 gives to its regular one).
+const TABLE_3_2_1_1: [(f64, &str, f64); 3] = [(37.90, "regular", 38.05), (43.51, "stiff", 45.04), (51.09, "flexible", 52.96)];
+
+/// §3.1.3: stiffness range in percent of Club-Regular's, and what the thesis
+/// found for Golfer-Medium (46.10 m/s at 50 %, 44.98 m/s at 100 %, the best
+/// objective at 100 % for every golfer).
+const STIFFNESS_PERCENT: std::ops::RangeInclusive<u32> = 50..=150;
+const THESIS_SWEEP_MEDIUM: (f64, f64) = (46.10, 44.98);
+
+/// §3.2.2: the offsets of the last club segment's centre of mass from the
+/// shaft (`P_P5_FO> = L11*F1> - L13*F2> - L14*F3>`): L13 along the thesis's
+/// x (toe-up/toe-down), L14 along its y (lead/lag); and the deflections at
+/// impact the thesis reports for normal, in-line and reversed (cm).
+const COM_TOE: (&str, [f64; 3]) = ("L13", [-2.26, 0.69, 3.60]);
+const COM_LEAD: (&str, [f64; 3]) = ("L14", [6.25, 3.97, 1.21]);
+const COM_CONDITIONS: [(&str, f64); 3] = [("normal", 1.0), ("in-line", 0.0), ("reversed", -1.0)];
+
+/// The pose of the reach analysis: the torso angle, the arm's angle in its
+/// plane, its rotation about its long axis, the wrist; and the clubhead to
+/// ball distance.
+const POSE: [&str; 4] = ["QA3", "QB3", "QB1", "QC3"];
+const BALL_DISTANCE: &str = "BALLDIST";
+/// Closer than this, the clubhead reaches the ball's centre (m).
+const REACHED: f64 = 1e-3;
+
+/// What `reproduce` was asked to do.
+pub(crate) struct Request<'a> {
+    pub(crate) quick: bool,
+    pub(crate) out: &'a Path,
+    pub(crate) method: SearchMethod,
+    pub(crate) seed: u64,
+    pub(crate) budget: Option<u64>,
+}
+
+/// One golfer with one club: its setup, controls and recorded swing.
+struct Pairing {
+    setup: Setup,
+    controls: Vec<f64>,
+    sim: Simulated,
+}
+
+impl Pairing {
+    fn metric(&self, key: &str) -> f64 {
+        let v = serde_json::to_value(&self.sim.metrics).expect("metrics serialize");
+        v[key].as_f64().unwrap_or(f64::NAN)
+    }
+}
+
+/// Every pairing, simulated.
+struct Swings(Vec<Pairing>);
+
+impl Swings {
+    fn get(&self, golfer: &str, club: &str) -> &Pairing {
+        self.0.iter().find(|p| p.setup.golfer == golfer && p.setup.club == club).expect("every pairing is simulated")
+    }
+}
+
+fn err(e: impl std::fmt::Display) -> Reported {
+    Reported(format!("error: {e}"))
+}
+
+/// Runs `gsim reproduce`.
+pub(crate) fn run(r: &Request<'_>) -> Result<(), Reported> {
+    let out = r.out;
+    std::fs::create_dir_all(out).map_err(|e| err(format!("cannot create {}: {e}", out.display())))?;
+    let mut pairings = Vec::new();
+    for golfer in GOLFERS {
+        for club in CLUBS.iter().chain([&RIGID]) {
+            let s = setup(Pick { scenario: None, golfer: Some(golfer), club: Some(club) })?;
+            let controls = if r.quick {
+                controls(&s, None)?
+            } else {
+                eprintln!("optimising golfer {golfer} with club {club} ({}, seed {})", r.method.name(), r.seed);
+                search(&s, r.method, r.seed, r.budget, None, false, None, false)?.controls
+            };
+            let sim = simulate(&s, &controls, Method::DEFAULT)?;
+            pairings.push(Pairing { setup: s, controls, sim });
+        }
+    }
+    let swings = Swings(pairings);
+
+    let mut report = String::new();
+    writeln!(report, "# The thesis's chapter 3, reproduced\n").unwrap();
+    let how = if r.quick {
+        "the shipped controls of `models/golfer6.swing.json` (`gsim reproduce --quick`)".to_string()
+    } else {
+        let budget = r.budget.map_or_else(String::new, |b| format!(" --budget {b}"));
+        format!("controls optimised here for every golfer and club (`gsim reproduce --method {} --seed {}{budget}`)", r.method.name(), r.seed)
+    };
+    writeln!(report, "Model `golfer6.gmodel`, scenario `golfer6.swing.json`; {how}. Every number is ours, with the thesis's in brackets. \
+        Each section has its CSV beside this file.\n").unwrap();
+    let fixed: Vec<String> = swings.0[0].setup.scenario.fixed.iter().map(|(k, v)| format!("{k} = {v} s")).collect();
+    if !fixed.is_empty() {
+        writeln!(report, "Fixed controls (§3.1.1): {}; the others are searched.\n", fixed.join(", ")).unwrap();
+    }
+
+    table_3_1_2_1(&mut report, out, &swings)?;
+    table_3_2_1_1(&mut report, out, &swings)?;
+    stiffness_sweep(&mut report, out, &swings)?;
+    com_position(&mut report, out, swings.get(MEDIUM, REGULAR))?;
+    timing(&mut report, swings.get(MEDIUM, REGULAR));
+    ball_reach(&mut report, out, &swings)?;
+    writeln!(report, "## Not reproduced\n").unwrap();
+    writeln!(report, "- §3.2.3's swing with the radial grip force removed: that changes the model's loads, not its constants or controls.").unwrap();
+    writeln!(report, "- §3.3's live golfers (high-speed video).").unwrap();
+
+    let mut all = Map::new();
+    for p in &swings.0 {
+        let names = control_names(p.setup.system.info());
+        let c: Map<String, Value> = names.iter().zip(&p.controls).map(|(n, v)| (n.clone(), json!(v))).collect();
+        all.insert(format!("{}/{}", p.setup.golfer, p.setup.club), Value::Object(c));
+    }
+    write(out, "controls.json", &(serde_json::to_string_pretty(&Value::Object(all)).expect("serializes") + "\n"))?;
+    write(out, "REPORT.md", &report)?;
+    println!("wrote {}/REPORT.md, its CSV files and plots", out.display());
+    Ok(())
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> Result<(), Reported> {
+    let path = dir.join(name);
+    std::fs::write(&path, text).map_err(|e| err(format!("cannot write {}: {e}", path.display())))
+}
+
+fn table_3_1_2_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(), Reported> {
+    writeln!(report, "## Table 3.1.2.1: shaft bending of the nine optimised swings\n").unwrap();
+    let combos: Vec<(&str, &str)> = GOLFERS.iter().flat_map(|g| CLUBS.iter().map(move |c| (*g, *c))).collect();
+    writeln!(report, "| quantity | {} |", combos.iter().map(|(g, c)| format!("{g}/{c}")).collect::<Vec<_>>().join(" | ")).unwrap();
+    writeln!(report, "| --- |{}", " --- |".repeat(combos.len())).unwrap();
+    let mut csv = String::from("quantity,golfer,club,ours,thesis\n");
+    for (key, label, thesis) in TABLE_3_1_2_1 {
+        let cells: Vec<String> = combos
+            .iter()
+            .zip(thesis)
+            .map(|((g, c), t)| {
+                let ours = swings.get(g, c).metric(key);
+                writeln!(csv, "{key},{g},{c},{ours},{t}").unwrap();
+                format!("{ours:.2} ({t:.2})")
+            })
+            .collect();
+        writeln!(report, "| {label} | {} |", cells.join(" | ")).unwrap();
+    }
+    for (key, label) in [("impact_time", "Impact time (s)"), ("miss_distance_cm", "Miss distance (cm)")] {
+        let cells: Vec<String> = combos
+            .iter()
+            .map(|(g, c)| {
+                let ours = swings.get(g, c).metric(key);
+                writeln!(csv, "{key},{g},{c},{ours},").unwrap();
+                format!("{ours:.3}")
+            })
+            .collect();
+        writeln!(report, "| {label} | {} |", cells.join(" | ")).unwrap();
+    }
+    writeln!(report).unwrap();
+    for (i, g) in GOLFERS.iter().enumerate() {
+        let ours: Vec<f64> = CLUBS.iter().map(|c| swings.get(g, c).metric("clubhead_speed")).collect();
+        let theirs = &TABLE_3_1_2_1[0].2[3 * i..3 * i + 3];
+        writeln!(report, "- Golfer-{g}: clubhead speeds across the flexible clubs differ by {:.3} m/s ({:.2}).", spread(&ours), spread(theirs)).unwrap();
+    }
+    writeln!(report, "\nCSV: `table_3_1_2_1.csv`.\n").unwrap();
+    write(out, "table_3_1_2_1.csv", &csv)
+}
+
+fn spread(v: &[f64]) -> f64 {
+    v.iter().copied().fold(f64::NEG_INFINITY, f64::max) - v.iter().copied().fold(f64::INFINITY, f64::min)
+}
+
+fn table_3_2_1_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(), Reported> {
+    writeln!(report, "## Table 3.2.1.1: rigid club against the fastest flexible club\n").unwrap();
+    writeln!(report, "| golfer | rigid (m/s) | fastest flexible club | its speed (m/s) | difference (m/s) | its kick velocity (m/s) |").unwrap();
+    writeln!(report, "| --- | --- | --- | --- | --- | --- |").unwrap();
+    let mut csv = String::from("golfer,rigid,fastest_club,fastest,difference,kick_velocity,thesis_rigid,thesis_club,thesis_fastest\n");
+    for (g, (t_rigid, t_club, t_best)) in GOLFERS.iter().zip(TABLE_3_2_1_1) {
+        let rigid = swings.get(g, RIGID).metric("clubhead_speed");
+        let best = CLUBS.iter().map(|c| swings.get(g, c)).max_by(|a, b| a.metric("clubhead_speed").total_cmp(&b.metric("clubhead_speed"))).expect("three clubs");
+        let (club, speed, kick) = (&best.setup.club, best.metric("clubhead_speed"), best.metric("kick_velocity"));
+        writeln!(
+            report,
+            "| {g} | {rigid:.2} ({t_rigid:.2}) | {club} ({t_club}) | {speed:.2} ({t_best:.2}) | {:.2} ({:.2}) | {kick:.2} |",
+            speed - rigid,
+            t_best - t_rigid
+        )
+        .unwrap();
+        writeln!(csv, "{g},{rigid},{club},{speed},{},{kick},{t_rigid},{t_club},{t_best}", speed - rigid).unwrap();
+    }
+    writeln!(report, "\nCSV: `table_3_2_1_1.csv`.\n").unwrap();
+    write(out, "table_3_2_1_1.csv", &csv)
+}
+
+/// §3.1.3: each golfer's Club-Regular controls with every stiffness constant
+/// of Club-Regular's parameter set scaled together.
+fn stiffness_sweep(report: &mut String, out: &Path, swings: &Swings) -> Result<(), Reported> {
+    writeln!(report, "## §3.1.3: one swing, shaft stiffness from 50 to 150 % of Club-Regular's\n").unwrap();
+    writeln!(report, "Each golfer's Club-Regular swing replayed with every stiffness scaled (Figs 3.1.3.1–3).\n").unwrap();
+    writeln!(report, "| golfer | speed at 50 % (m/s) | at 100 % | at 150 % | stiffness of the best objective (%) |").unwrap();
+    writeln!(report, "| --- | --- | --- | --- | --- |").unwrap();
+    let mut csv = String::from("golfer,stiffness_percent,clubhead_speed,objective\n");
+    for g in GOLFERS {
+        let p = swings.get(g, REGULAR);
+        let s = &p.setup;
+        let info = s.system.info();
+        let club = s.scenario.clubs.get(REGULAR).ok_or_else(|| err("the scenario has no club `regular`"))?;
+        let set = info.parameter_sets.iter().find(|p| p.name == club.parameters).ok_or_else(|| err(format!("no parameter set `{}`", club.parameters)))?;
+        let mut speed = Vec::new();
+        let mut objective = Vec::new();
+        for pct in STIFFNESS_PERCENT {
+            let mut constants = s.constants.clone();
+            for &(k, v) in &set.values {
+                constants[k] = v * f64::from(pct) / 100.0;
+            }
+            let swing = Swing::new(s.system, &s.scenario, constants).map_err(err)?;
+            let obj = Objective::new(swing, &s.scenario).map_err(err)?;
+            // A stiffness whose swing fails to integrate has no point on the curve.
+            if let Ok(e) = obj.evaluate(&p.controls, &SwingOptions::default()) {
+                let x = f64::from(pct);
+                speed.push((x, e.speed));
+                objective.push((x, e.objective));
+                writeln!(csv, "{g},{pct},{},{}", e.speed, e.objective).unwrap();
+            }
+        }
+        let at = |pct: f64| speed.iter().find(|p| p.0 == pct).map_or("—".to_string(), |p| format!("{:.2}", p.1));
+        let best = objective.iter().max_by(|a, b| a.1.total_cmp(&b.1)).map_or("—".to_string(), |p| format!("{}", p.0));
+        let (t50, t100) = if g == MEDIUM { (format!(" ({:.2})", THESIS_SWEEP_MEDIUM.0), format!(" ({:.2})", THESIS_SWEEP_MEDIUM.1)) } else { (String::new(), String::new()) };
+        writeln!(report, "| {g} | {}{t50} | {}{t100} | {} | {best} (100) |", at(50.0), at(100.0), at(150.0)).unwrap();
+        write_line_plot(
+            out,
+            &format!("stiffness_sweep_{g}"),
+            &format!("Golfer-{g}, Club-Regular swing: clubhead speed against shaft stiffness"),
+            "stiffness (% of Club-Regular)",
+            "m/s",
+            vec![("clubhead speed".into(), speed), ("clubhead speed - penalties".into(), objective)],
+        )
+        .map_err(err)?;
+    }
+    writeln!(report, "\nCSV: `stiffness_sweep.csv`; plots `stiffness_sweep_GOLFER.png` (and `.svg`).\n").unwrap();
+    write(out, "stiffness_sweep.csv", &csv)
+}
+
+/// §3.2.2: Golfer-Medium's Club-Regular swing with the last club segment's
+/// centre of mass normal, in line with the shaft and reversed, one axis at a time.
+fn com_position(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Reported> {
+    writeln!(report, "## §3.2.2: the clubhead's centre of mass moved (Golfer-{MEDIUM}, Club-{REGULAR})\n").unwrap();
+    writeln!(report, "| offset moved | deflection at impact (cm) | normal | in-line | reversed |").unwrap();
+    writeln!(report, "| --- | --- | --- | --- | --- |").unwrap();
+    let mut csv = String::from("constant,condition,value_m,lead_cm,toe_down_cm,thesis_cm\n");
+    let info = p.setup.system.info();
+    let metrics = &p.setup.scenario.metrics;
+    for ((constant, thesis), (key, label, output)) in [COM_TOE, COM_LEAD].into_iter().zip([
+        ("toe_down_cm", "toe-up (+) / toe-down (-)", &metrics.droop),
+        ("lead_cm", "lead (+) / lag (-)", &metrics.lead),
+    ]) {
+        let k = info.constant(constant).ok_or_else(|| err(format!("model `{}` has no constant `{constant}`", info.name)))?;
+        let o = info.output(output).ok_or_else(|| err(format!("model `{}` has no output `{output}`", info.name)))?;
+        let mut cells = Vec::new();
+        let mut series = Vec::new();
+        for ((condition, factor), t) in COM_CONDITIONS.into_iter().zip(thesis) {
+            let mut s = p.setup.clone();
+            s.constants[k] *= factor;
+            let sim = simulate(&s, &p.controls, Method::DEFAULT)?;
+            let v = serde_json::to_value(&sim.metrics).expect("metrics serialize");
+            let ours = v[key].as_f64().unwrap_or(f64::NAN);
+            cells.push(format!("{ours:.2} ({t:.2})"));
+            writeln!(csv, "{constant},{condition},{},{},{},{t}", s.constants[k], v["lead_cm"], v["toe_down_cm"]).unwrap();
+            series.push((condition.to_string(), sim.rows.iter().map(|r| (r.t, 100.0 * r.outputs[o])).collect()));
+        }
+        writeln!(report, "| {constant} | {label} | {} |", cells.join(" | ")).unwrap();
+        write_line_plot(out, &format!("com_{constant}"), &format!("Centre of mass moved by {constant}: {output}"), "t (s)", "cm", series).map_err(err)?;
+    }
+    writeln!(report, "\nCSV: `com_position.csv`; plots `com_L13.png`, `com_L14.png` (and `.svg`).\n").unwrap();
+    write(out, "com_position.csv", &csv)
+}
+
+/// §3.1.1, §3.2.3, §3.3.1.3 for Golfer-Medium with Club-Regular.
+fn timing(report: &mut String, p: &Pairing) {
+    let m = &p.sim.metrics;
+    let info = p.setup.system.info();
+    writeln!(report, "## §3.1.1, §3.2.3, §3.3.1.3: Golfer-{MEDIUM} with Club-{REGULAR}\n").unwrap();
+    let controls: Vec<String> = control_names(info).iter().zip(&p.controls).map(|(n, v)| format!("{n} {v:.4}")).collect();
+    writeln!(report, "- Controls (s): {}.", controls.join(", ")).unwrap();
+    let phases: Vec<String> = m.phases.iter().map(|(v, t)| format!("{v} at {t:.3} s")).collect();
+    writeln!(report, "- Variants: {} (thesis, Fig. 3.1.1.2: shoulder moves at about 0.10 s, wrist 0.12 s, arm rotation 0.20 s).", phases.join(", ")).unwrap();
+    writeln!(report, "- Impact at {:.3} s.", m.impact_time).unwrap();
+    writeln!(
+        report,
+        "- Swing plane {:.1}° at impact (130.1°), largest {:.1}° at {:.3} s (165°).",
+        m.swing_plane_deg, m.max_swing_plane_deg, m.time_to_max_swing_plane
+    )
+    .unwrap();
+    writeln!(
+        report,
+        "- Radial grip force {:.0} N at impact (413 N), peak {:.0} N {:.3} s before impact (456 N, 0.01 s before).\n",
+        m.radial_force,
+        m.max_radial_force,
+        m.impact_time - m.time_to_max_radial_force
+    )
+    .unwrap();
+}
+
+/// Where the ball can be reached: at the torso angle of each impact, the
+/// closest the clubhead comes to the ball over every arm and wrist angle with
+/// the shaft straight; and the largest torso angle at which it reaches it.
+fn ball_reach(report: &mut String, out: &Path, swings: &Swings) -> Result<(), Reported> {
+    let p = swings.get(MEDIUM, REGULAR);
+    let reach = Reach::new(&p.setup)?;
+    writeln!(report, "## Reaching the ball (ours)\n").unwrap();
+    writeln!(
+        report,
+        "The closest the clubhead can come to the ball with the shaft straight, over every arm angle (QB3), arm rotation (QB1) and wrist angle (QC3), \
+         at the torso angle (QA3) of each swing's impact; the miss is the swing's own distance across the target line.\n"
+    )
+    .unwrap();
+    writeln!(report, "| golfer/club | QA3 at impact (deg) | closest possible (cm) | miss at impact (cm) |").unwrap();
+    writeln!(report, "| --- | --- | --- | --- |").unwrap();
+    let mut csv = String::from("golfer,club,qa3_at_impact_deg,closest_possible_cm,miss_cm\n");
+    let qa3 = reach.pose[0];
+    for q in &swings.0 {
+        let Some(impact) = q.sim.eval.result.impact.as_ref() else { continue };
+        let angle = impact.y[qa3];
+        let closest = reach.closest(angle).0;
+        let miss = q.metric("miss_distance_cm");
+        writeln!(report, "| {}/{} | {:.1} | {:.1} | {miss:.1} |", q.setup.golfer, q.setup.club, angle.to_degrees(), 100.0 * closest).unwrap();
+        writeln!(csv, "{},{},{},{},{miss}", q.setup.golfer, q.setup.club, angle.to_degrees(), 100.0 * closest).unwrap();
+    }
+    let start = p.setup.system.info().initial_q[qa3];
+    let (limit, pose) = reach.last_reaching_angle(start);
+    writeln!(
+        report,
+        "\nFrom the start (QA3 = {:.0}°) forward, the ball can be reached up to QA3 = {:.1}° (then QB3 {:.0}°, QB1 {:.0}°, QC3 {:.0}°): \
+         the shoulder has moved away from it. Later the club, 1.13 m from wrist to clubhead, cannot cover the distance.\n",
+        start.to_degrees(),
+        limit.to_degrees(),
+        pose[1].to_degrees(),
+        pose[2].to_degrees(),
+        pose[3].to_degrees()
+    )
+    .unwrap();
+    writeln!(report, "CSV: `ball_reach.csv`.\n").unwrap();
+    write(out, "ball_reach.csv", &csv)
+}
+
+/// Clubhead-to-ball distance as a function of the pose, shaft straight.
+struct Reach<'a> {
+    system: &'a dyn gsim_system::System,
+    x: Vec<f64>,
+    /// Coordinate indices of [`POSE`].
+    pose: [usize; 4],
+    distance: usize,
+}
+
+impl<'a> Reach<'a> {
+    fn new(s: &'a Setup) -> Result<Reach<'a>, Reported> {
+        let info = s.system.info();
+        let mut pose = [0; 4];
+        for (i, name) in POSE.iter().enumerate() {
+            pose[i] = info.coordinates.iter().position(|c| c == name).ok_or_else(|| err(format!("model `{}` has no coordinate `{name}`", info.name)))?;
+        }
+        let distance = info.kinematic_output(BALL_DISTANCE).ok_or_else(|| err(format!("model `{}` has no output `{BALL_DISTANCE}`", info.name)))?;
+        let mut x = vec![0.0; info.n_inputs()];
+        let c0 = info.constants_offset();
+        x[c0..c0 + s.constants.len()].copy_from_slice(&s.constants);
+        Ok(Reach { system: s.system, x, pose, distance })
+    }
+
+    fn distance(&self, x: &mut [f64], scratch: &mut gsim_system::Scratch, kin: &mut [f64], angles: &[f64; 4]) -> f64 {
+        for (i, &a) in self.pose.iter().zip(angles) {
+            x[1 + i] = a;
+        }
+        self.system.kinematic(x, scratch, kin);
+        kin[self.distance]
+    }
+
+    /// The smallest distance at torso angle `qa3`, and the pose: a grid of the
+    /// other three angles every 10°, then a compass search from the best few.
+    fn closest(&self, qa3: f64) -> (f64, [f64; 4]) {
+        let mut x = self.x.clone();
+        let mut scratch = gsim_system::Scratch::for_system(self.system);
+        let mut kin = vec![0.0; self.system.info().kinematic_outputs.len()];
+        let mut grid = Vec::new();
+        let deg = |d: i32| f64::from(d).to_radians();
+        for b3 in (0..360).step_by(10) {
+            for b1 in (-180..180).step_by(10) {
+                for c3 in (-180..180).step_by(10) {
+                    let a = [qa3, deg(b3), deg(b1), deg(c3)];
+                    grid.push((self.distance(&mut x, &mut scratch, &mut kin, &a), a));
+                }
+            }
+        }
+        grid.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut best = grid[0];
+        for &(mut d, mut a) in grid.iter().take(8) {
+            let mut step = deg(5);
+            while step > 1e-9 {
+                let mut moved = false;
+                for i in 1..4 {
+                    for sign in [1.0, -1.0] {
+                        let mut b = a;
+                        b[i] += sign * step;
+                        let db = self.distance(&mut x, &mut scratch, &mut kin, &b);
+                        if db < d {
+                            (d, a, moved) = (db, b, true);
+                        }
+                    }
+                }
+                if !moved {
+                    step /= 2.0;
+                }
+            }
+            if d < best.0 {
+                best = (d, a);
+            }
+        }
+        best
+    }
+
+    /// The largest torso angle past `start` (within a half turn) at which the
+    /// ball can be reached, by bisection, and the reaching pose.
+    fn last_reaching_angle(&self, start: f64) -> (f64, [f64; 4]) {
+        let (mut lo, mut hi) = (start, start + std::f64::consts::PI);
+        let mut pose = self.closest(lo).1;
+        if self.closest(hi).0 <= REACHED {
+            return (hi, self.closest(hi).1);
+        }
+        while hi - lo > 1e-4 {
+            let mid = 0.5 * (lo + hi);
+            let (d, a) = self.closest(mid);
+            if d <= REACHED {
+                (lo, pose) = (mid, a);
+            } else {
+                hi = mid;
+            }
+        }
+        (lo, pose)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reach_of_medium() -> Setup {
+        setup(Pick { scenario: None, golfer: Some(MEDIUM), club: Some(REGULAR) }).expect("the bundled scenario")
+    }
+
+    #[test]
+    fn the_ball_is_within_reach_at_the_start_and_out_of_it_at_a_square_torso() {
+        let s = reach_of_medium();
+        let reach = Reach::new(&s).unwrap();
+        let (d, pose) = reach.closest(270f64.to_radians());
+        assert!(d <= REACHED, "{d}");
+        // The distance reported is the pose's.
+        let mut x = reach.x.clone();
+        let mut scratch = gsim_system::Scratch::for_system(reach.system);
+        let mut kin = vec![0.0; reach.system.info().kinematic_outputs.len()];
+        assert_eq!(reach.distance(&mut x, &mut scratch, &mut kin, &pose), d);
+        // With the shoulders square to the target line the club is too short.
+        let (d, _) = reach.closest(0.0);
+        assert!(d > 0.05, "{d}");
+    }
+
+    #[test]
+    fn the_last_reaching_torso_angle_separates_reach_from_none() {
+        let s = reach_of_medium();
+        let reach = Reach::new(&s).unwrap();
+        let (limit, pose) = reach.last_reaching_angle(270f64.to_radians());
+        assert!(limit > 300f64.to_radians() && limit < 350f64.to_radians(), "{}", limit.to_degrees());
+        // The last reaching pose is the squaring rotation of §4.3: the arm
+        // turned about its long axis by about a quarter turn, the wrist still cocked.
+        assert!((pose[2].to_degrees().abs() - 90.0).abs() < 20.0 && pose[3].to_degrees().abs() > 20.0, "{pose:?}");
+        assert!(reach.closest(pose[0]).0 <= REACHED);
+        assert!(reach.closest(limit + 1e-2).0 > REACHED);
+    }
+}
