@@ -8,9 +8,10 @@
 //! and an error controller whose behaviour is well known from DOPRI5 so that
 //! results can be compared with other implementations of the same code.
 
+use super::control::StepControl;
 use super::integrator::Integrator;
 use super::system::{
-    IntegrationError, OdeSystem, Quantity, Stats, UROUND, check_dims, check_state, check_times, check_tolerances, error_norm,
+    IntegrationError, OdeSystem, Quantity, Stats, check_dims, check_state, check_times, check_tolerances, error_norm,
     first_non_finite, hinit,
 };
 
@@ -52,10 +53,6 @@ const D4: f64 = -10690763975.0 / 1880347072.0;
 const D5: f64 = 701980252875.0 / 199316789632.0;
 const D6: f64 = -1453857185.0 / 822651844.0;
 const D7: f64 = 69997945.0 / 29380423.0;
-
-/// After this many consecutive attempts rejected because a stage was
-/// non-finite, the [`IntegrationError::NonFinite`] is returned.
-const MAX_NONFINITE_RETRIES: usize = 10;
 
 /// Options of [`DormandPrince54`]. The defaults are those of DOPRI5 except
 /// the tolerances, which DOPRI5 requires from the caller.
@@ -154,13 +151,8 @@ pub struct DormandPrince54 {
     t_end: f64,
     h: f64,
     h_last: f64,
-    hmax: f64,
-    posneg: f64,
+    ctl: StepControl,
     facold: f64,
-    reject: bool,
-    nstep: usize,
-    nonfinite_streak: usize,
-    pending_nonfinite: Option<(f64, usize, Quantity)>,
     y: Vec<f64>,
     y1: Vec<f64>,
     ysti: Vec<f64>,
@@ -196,13 +188,8 @@ impl DormandPrince54 {
             t_end: 0.0,
             h: 0.0,
             h_last: 0.0,
-            hmax: 0.0,
-            posneg: 1.0,
+            ctl: StepControl::default(),
             facold: 1e-4,
-            reject: false,
-            nstep: 0,
-            nonfinite_streak: 0,
-            pending_nonfinite: None,
             y: v(),
             y1: v(),
             ysti: v(),
@@ -370,13 +357,8 @@ impl Integrator for DormandPrince54 {
         self.t = t0;
         self.t_prev = t0;
         self.t_end = t_end;
-        self.posneg = if t_end >= t0 { 1.0 } else { -1.0 };
-        self.hmax = self.opts.max_step.unwrap_or(t_end - t0).abs();
+        self.ctl.start(t0, t_end, self.opts.max_step);
         self.facold = 1e-4;
-        self.reject = false;
-        self.nstep = 0;
-        self.nonfinite_streak = 0;
-        self.pending_nonfinite = None;
         self.h_last = 0.0;
         for r in self.rcont.iter_mut() {
             r.fill(0.0);
@@ -388,15 +370,15 @@ impl Integrator for DormandPrince54 {
         }
         super::system::eval_rhs(sys, t0, y0, &mut self.k1, &mut self.stats)?;
         self.h = match self.opts.initial_step {
-            Some(h0) if h0 != 0.0 => h0.abs().min(self.hmax).copysign(self.posneg),
+            Some(h0) if h0 != 0.0 => h0.abs().min(self.ctl.hmax).copysign(self.ctl.posneg),
             _ => hinit(
                 sys,
                 t0,
                 &self.y,
                 &self.k1,
-                self.posneg,
+                self.ctl.posneg,
                 5.0,
-                self.hmax,
+                self.ctl.hmax,
                 self.opts.atol,
                 self.opts.rtol,
                 &mut self.k2,
@@ -416,37 +398,17 @@ impl Integrator for DormandPrince54 {
         let facc2 = 1.0 / self.opts.facmax;
         let safe = self.opts.safety;
         loop {
-            if self.nstep > self.opts.max_steps {
-                return Err(IntegrationError::TooManySteps {
-                    t: self.t,
-                    max_steps: self.opts.max_steps,
-                });
-            }
-            if 0.1 * self.h.abs() <= self.t.abs() * UROUND || self.h == 0.0 || !self.h.is_finite() {
-                if let Some((t, index, quantity)) = self.pending_nonfinite {
-                    return Err(IntegrationError::NonFinite { t, index, quantity });
-                }
-                return Err(IntegrationError::StepSizeUnderflow {
-                    t: self.t,
-                    h: self.h,
-                });
-            }
-            let mut last = false;
-            if (self.t + 1.01 * self.h - self.t_end) * self.posneg > 0.0 {
-                self.h = self.t_end - self.t;
-                last = true;
-            }
-            self.nstep += 1;
+            let last = self.ctl.begin_attempt(self.t, &mut self.h, self.t_end, self.opts.max_steps)?;
             let h = self.h;
             let err = match self.attempt(sys, h)? {
                 Attempt::Done(err) if err.is_finite() => err,
                 Attempt::Done(_) => {
                     // Overflowing but finite stages: treat like a non-finite stage.
-                    self.nonfinite_retry(self.t + h, 0, Quantity::State)?;
+                    self.ctl.nonfinite(&mut self.h, &mut self.stats, self.t + h, 0, Quantity::State)?;
                     continue;
                 }
                 Attempt::NonFinite(t, i, q) => {
-                    self.nonfinite_retry(t, i, q)?;
+                    self.ctl.nonfinite(&mut self.h, &mut self.stats, t, i, q)?;
                     continue;
                 }
             };
@@ -456,25 +418,17 @@ impl Integrator for DormandPrince54 {
             let mut hnew = h / fac;
             if err <= 1.0 {
                 self.facold = err.max(1.0e-4);
-                self.nonfinite_streak = 0;
-                self.pending_nonfinite = None;
+                self.ctl.clear_nonfinite();
                 self.commit(h, last);
                 if last {
                     self.h = hnew;
                     return Ok(());
                 }
-                if hnew.abs() > self.hmax {
-                    hnew = self.posneg * self.hmax;
-                }
-                if self.reject {
-                    hnew = self.posneg * hnew.abs().min(h.abs());
-                }
-                self.reject = false;
-                self.h = hnew;
+                self.h = self.ctl.next_step(h, hnew);
                 return Ok(());
             }
             hnew = h / facc1.min(fac11 / safe);
-            self.reject = true;
+            self.ctl.reject = true;
             self.stats.rejected += 1;
             self.h = hnew;
         }
@@ -514,27 +468,6 @@ impl Integrator for DormandPrince54 {
 
     fn stats(&self) -> Stats {
         self.stats
-    }
-}
-
-impl DormandPrince54 {
-    /// Handles an attempt with non-finite stages: shrink and retry, or give
-    /// up after [`MAX_NONFINITE_RETRIES`].
-    fn nonfinite_retry(
-        &mut self,
-        t: f64,
-        index: usize,
-        quantity: Quantity,
-    ) -> Result<(), IntegrationError> {
-        self.stats.rejected += 1;
-        self.nonfinite_streak += 1;
-        self.pending_nonfinite = Some((t, index, quantity));
-        if self.nonfinite_streak > MAX_NONFINITE_RETRIES {
-            return Err(IntegrationError::NonFinite { t, index, quantity });
-        }
-        self.reject = true;
-        self.h *= 0.25;
-        Ok(())
     }
 }
 

@@ -40,6 +40,7 @@
 //! assert!((t - (2.0 * 10.0 / 9.81f64).sqrt()).abs() < 1e-10);
 //! ```
 
+mod control;
 mod dopri5;
 mod events;
 mod hermite;

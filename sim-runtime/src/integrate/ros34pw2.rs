@@ -14,10 +14,11 @@
 #![allow(clippy::needless_range_loop, clippy::excessive_precision)]
 
 use super::hermite::hermite;
+use super::control::StepControl;
 use super::integrator::Integrator;
 use super::iteration::IterationMatrix;
 use super::system::{
-    IntegrationError, OdeSystem, Quantity, Stats, UROUND, check_dims, check_state, check_times, check_tolerances, error_norm,
+    IntegrationError, OdeSystem, Quantity, Stats, check_dims, check_state, check_times, check_tolerances, error_norm,
     eval_rhs, first_non_finite, hinit,
 };
 
@@ -66,10 +67,6 @@ pub(crate) const BHAT: [f64; S] = [
 
 /// A rejected step whose error norm exceeds this forces a fresh Jacobian.
 const REFRESH_ERROR: f64 = 4.0;
-
-/// After this many consecutive attempts rejected for non-finite values the
-/// [`IntegrationError::NonFinite`] is returned.
-const MAX_NONFINITE_RETRIES: usize = 10;
 
 /// Options of [`Ros34Pw2`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -285,15 +282,10 @@ pub struct Ros34Pw2 {
     t_end: f64,
     h: f64,
     h_last: f64,
-    hmax: f64,
-    posneg: f64,
-    reject: bool,
+    ctl: StepControl,
     naccept: usize,
-    nstep: usize,
     hacc: f64,
     erracc: f64,
-    nonfinite_streak: usize,
-    pending_nonfinite: Option<(f64, usize, Quantity)>,
     jac_valid: bool,
     jac_age: usize,
     jac_current: bool,
@@ -334,15 +326,10 @@ impl Ros34Pw2 {
             t_end: 0.0,
             h: 0.0,
             h_last: 0.0,
-            hmax: 0.0,
-            posneg: 1.0,
-            reject: false,
+            ctl: StepControl::default(),
             naccept: 0,
-            nstep: 0,
             hacc: 0.0,
             erracc: 0.0,
-            nonfinite_streak: 0,
-            pending_nonfinite: None,
             jac_valid: false,
             jac_age: 0,
             jac_current: false,
@@ -544,21 +531,11 @@ impl Ros34Pw2 {
         Ok(None)
     }
 
-    fn nonfinite_retry(
-        &mut self,
-        t: f64,
-        index: usize,
-        quantity: Quantity,
-    ) -> Result<(), IntegrationError> {
-        self.stats.rejected += 1;
-        self.nonfinite_streak += 1;
-        self.pending_nonfinite = Some((t, index, quantity));
-        if self.nonfinite_streak > MAX_NONFINITE_RETRIES {
-            return Err(IntegrationError::NonFinite { t, index, quantity });
-        }
-        self.reject = true;
+    /// An attempt met a non-finite value: shrink and retry with a fresh
+    /// Jacobian, or give up (see [`StepControl::nonfinite`]).
+    fn nonfinite_retry(&mut self, t: f64, index: usize, quantity: Quantity) -> Result<(), IntegrationError> {
+        self.ctl.nonfinite(&mut self.h, &mut self.stats, t, index, quantity)?;
         self.jac_refresh = true;
-        self.h *= 0.25;
         Ok(())
     }
 }
@@ -585,15 +562,10 @@ impl Integrator for Ros34Pw2 {
         self.t_prev = t0;
         self.t_end = t_end;
         self.h_last = 0.0;
-        self.posneg = if t_end >= t0 { 1.0 } else { -1.0 };
-        self.hmax = self.opts.max_step.unwrap_or(t_end - t0).abs();
-        self.reject = false;
+        self.ctl.start(t0, t_end, self.opts.max_step);
         self.naccept = 0;
-        self.nstep = 0;
         self.hacc = 0.0;
         self.erracc = 0.0;
-        self.nonfinite_streak = 0;
-        self.pending_nonfinite = None;
         let warm = self.opts.warm_restart && self.jac_valid && self.h.is_finite() && self.h != 0.0;
         let h_warm = self.h.abs();
         if !warm {
@@ -609,16 +581,16 @@ impl Integrator for Ros34Pw2 {
         eval_rhs(sys, t0, y0, &mut self.f0, &mut self.stats)?;
         self.f_prev.copy_from_slice(&self.f0);
         self.h = match self.opts.initial_step {
-            _ if warm => h_warm.min(self.hmax).copysign(self.posneg),
-            Some(h0) if h0 != 0.0 => h0.abs().min(self.hmax).copysign(self.posneg),
+            _ if warm => h_warm.min(self.ctl.hmax).copysign(self.ctl.posneg),
+            Some(h0) if h0 != 0.0 => h0.abs().min(self.ctl.hmax).copysign(self.ctl.posneg),
             _ => hinit(
                 sys,
                 t0,
                 &self.y,
                 &self.f0,
-                self.posneg,
+                self.ctl.posneg,
                 3.0,
-                self.hmax,
+                self.ctl.hmax,
                 self.opts.atol,
                 self.opts.rtol,
                 &mut self.ystage,
@@ -637,27 +609,7 @@ impl Integrator for Ros34Pw2 {
         let facc2 = 1.0 / self.opts.facmax;
         let safe = self.opts.safety;
         loop {
-            if self.nstep > self.opts.max_steps {
-                return Err(IntegrationError::TooManySteps {
-                    t: self.t,
-                    max_steps: self.opts.max_steps,
-                });
-            }
-            if 0.1 * self.h.abs() <= self.t.abs() * UROUND || self.h == 0.0 || !self.h.is_finite() {
-                if let Some((t, index, quantity)) = self.pending_nonfinite {
-                    return Err(IntegrationError::NonFinite { t, index, quantity });
-                }
-                return Err(IntegrationError::StepSizeUnderflow {
-                    t: self.t,
-                    h: self.h,
-                });
-            }
-            let mut last = false;
-            if (self.t + 1.01 * self.h - self.t_end) * self.posneg > 0.0 {
-                self.h = self.t_end - self.t;
-                last = true;
-            }
-            self.nstep += 1;
+            let last = self.ctl.begin_attempt(self.t, &mut self.h, self.t_end, self.opts.max_steps)?;
             self.update_jacobian(sys)?;
             let h = self.h;
             let err = match self.attempt(sys, h)? {
@@ -672,7 +624,7 @@ impl Integrator for Ros34Pw2 {
                 }
                 Attempt::Singular => {
                     self.stats.rejected += 1;
-                    self.reject = true;
+                    self.ctl.reject = true;
                     self.h *= 0.5;
                     continue;
                 }
@@ -695,24 +647,16 @@ impl Integrator for Ros34Pw2 {
                     self.erracc = err.max(1.0e-2);
                 }
                 self.naccept += 1;
-                self.nonfinite_streak = 0;
-                self.pending_nonfinite = None;
-                if hnew.abs() > self.hmax {
-                    hnew = self.posneg * self.hmax;
-                }
-                if self.reject {
-                    hnew = self.posneg * hnew.abs().min(h.abs());
-                }
-                self.reject = false;
-                self.h = hnew;
+                self.ctl.clear_nonfinite();
+                self.h = self.ctl.next_step(h, hnew);
                 return Ok(());
             }
             self.stats.rejected += 1;
             // A first rejection by a small margin is the step-size
             // controller's doing, not the matrix's: only a second one in a
             // row, or a large error, asks for a fresh Jacobian.
-            self.jac_refresh = self.reject || err > REFRESH_ERROR;
-            self.reject = true;
+            self.jac_refresh = self.ctl.reject || err > REFRESH_ERROR;
+            self.ctl.reject = true;
             self.h = hnew;
         }
     }
