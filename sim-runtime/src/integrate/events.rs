@@ -501,97 +501,35 @@ mod tests {
         }
     }
 
+    /// Where `integ` puts the rising zero of x = cos t (at 3π/2).
+    fn rising_zero_of_cosine<I: Integrator>(integ: &mut I) -> f64 {
+        let mut y = [1.0, 0.0];
+        let mut events = [Event::new(|_: &mut Osc, _t, y: &[f64]| y[0]).with_direction(Direction::Rising)];
+        let r = solve(integ, &mut Osc, 0.0, &mut y, 10.0, &mut events, &mut NoObserver).unwrap();
+        let StopReason::Event { t, .. } = r else { panic!("{r:?}") };
+        t
+    }
+
     #[test]
     fn event_times_converge_with_tolerance() {
-        // x = cos t crosses zero (falling) at pi/2 and rising at 3pi/2.
-        let mut prev_err = f64::INFINITY;
-        for tol in [1e-4, 1e-6, 1e-8, 1e-10] {
-            let mut integ = DormandPrince54::new(
-                2,
-                DormandPrinceOptions {
-                    rtol: tol,
-                    atol: tol,
-                    ..Default::default()
-                },
-            );
-            let mut y = [1.0, 0.0];
-            let mut events =
-                [Event::new(|_: &mut Osc, _t, y: &[f64]| y[0]).with_direction(Direction::Rising)];
-            let r = solve(
-                &mut integ,
-                &mut Osc,
-                0.0,
-                &mut y,
-                10.0,
-                &mut events,
-                &mut NoObserver,
-            )
-            .unwrap();
-            let StopReason::Event { t, .. } = r else {
-                panic!()
-            };
-            let err = (t - 1.5 * std::f64::consts::PI).abs();
-            assert!(err < 10.0 * tol, "tol {tol}: err {err}");
-            assert!(
-                err < prev_err || err < 1e-11,
-                "tol {tol}: err {err} prev {prev_err}"
-            );
-            prev_err = err;
-        }
-        let mut prev_err = f64::INFINITY;
-        for tol in [1e-4, 1e-6, 1e-8, 1e-10] {
-            let mut integ = Ros34Pw2::new(
-                2,
-                Ros34Pw2Options {
-                    rtol: tol,
-                    atol: tol,
-                    ..Default::default()
-                },
-            );
-            let mut y = [1.0, 0.0];
-            let mut events =
-                [Event::new(|_: &mut Osc, _t, y: &[f64]| y[0]).with_direction(Direction::Rising)];
-            let r = solve(
-                &mut integ,
-                &mut Osc,
-                0.0,
-                &mut y,
-                10.0,
-                &mut events,
-                &mut NoObserver,
-            )
-            .unwrap();
-            let StopReason::Event { t, .. } = r else {
-                panic!()
-            };
-            let err = (t - 1.5 * std::f64::consts::PI).abs();
-            assert!(err < 100.0 * tol, "tol {tol}: err {err}");
-            assert!(err < prev_err, "tol {tol}: err {err} prev {prev_err}");
-            prev_err = err;
-        }
-        let mut prev_err = f64::INFINITY;
-        for tol in [1e-4, 1e-6, 1e-8, 1e-10] {
-            let mut integ = KuttaMerson::new(2, 1.0, tol, tol);
-            let mut y = [1.0, 0.0];
-            let mut events =
-                [Event::new(|_: &mut Osc, _t, y: &[f64]| y[0]).with_direction(Direction::Rising)];
-            let r = solve(
-                &mut integ,
-                &mut Osc,
-                0.0,
-                &mut y,
-                10.0,
-                &mut events,
-                &mut NoObserver,
-            )
-            .unwrap();
-            let StopReason::Event { t, .. } = r else {
-                panic!()
-            };
-            let err = (t - 1.5 * std::f64::consts::PI).abs();
-            assert!(err < 100.0 * tol, "tol {tol}: err {err}");
-            assert!(err < prev_err, "tol {tol}: err {err} prev {prev_err}");
-            prev_err = err;
+        // Error bound per method, as a multiple of the tolerance; the
+        // falling zero at pi/2 is passed over.
+        let methods: [(&str, f64, fn(f64) -> f64); 3] = [
+            ("dopri5", 10.0, |tol| {
+                rising_zero_of_cosine(&mut DormandPrince54::new(2, DormandPrinceOptions { rtol: tol, atol: tol, ..Default::default() }))
+            }),
+            ("ros34pw2", 100.0, |tol| rising_zero_of_cosine(&mut Ros34Pw2::new(2, Ros34Pw2Options { rtol: tol, atol: tol, ..Default::default() }))),
+            ("kutta-merson", 100.0, |tol| rising_zero_of_cosine(&mut KuttaMerson::new(2, 1.0, tol, tol))),
+        ];
+        for (name, bound, zero) in methods {
+            let mut prev_err = f64::INFINITY;
+            for tol in [1e-4, 1e-6, 1e-8, 1e-10] {
+                let err = (zero(tol) - 1.5 * std::f64::consts::PI).abs();
+                assert!(err < bound * tol, "{name}, tol {tol}: err {err}");
+                // DOPRI5 reaches the event tolerance before the last step.
+                assert!(err < prev_err || (name == "dopri5" && err < 1e-11), "{name}, tol {tol}: err {err} prev {prev_err}");
+                prev_err = err;
+            }
         }
     }
 
