@@ -474,7 +474,7 @@ impl Integrator for DormandPrince54 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::integrate::events::{NoObserver, StopReason};
+    use crate::integrate::events::NoObserver;
     use crate::integrate::system::RhsError;
     use crate::integrate::test_problems::*;
 
@@ -569,30 +569,8 @@ mod tests {
 
     #[test]
     fn adaptive_tolerance_proportionality() {
-        for p in problems() {
-            let mut prev = f64::INFINITY;
-            for tol in [1e-5, 1e-7, 1e-9, 1e-11] {
-                let mut sys = p.sys();
-                let mut dp = DormandPrince54::new(
-                    p.y0.len(),
-                    DormandPrinceOptions {
-                        rtol: tol,
-                        atol: tol,
-                        ..Default::default()
-                    },
-                );
-                let mut y = p.y0.clone();
-                let r = dp
-                    .solve(&mut sys, 0.0, &mut y, p.t1, &mut [], &mut NoObserver)
-                    .unwrap();
-                assert_eq!(r, StopReason::Reached);
-                assert_eq!(dp.t(), p.t1);
-                let e = max_err(&y, &p.exact(p.t1));
-                assert!(e < 100.0 * tol, "{}: tol {tol} err {e}", p.name);
-                assert!(e < prev, "{}: tol {tol} err {e} prev {prev}", p.name);
-                prev = e;
-            }
-        }
+        let make = |n, tol| DormandPrince54::new(n, DormandPrinceOptions { rtol: tol, atol: tol, ..Default::default() });
+        assert_error_falls_with_tolerance(make, &[1e-5, 1e-7, 1e-9, 1e-11], 100.0);
     }
 
     #[test]
@@ -622,44 +600,15 @@ mod tests {
 
     #[test]
     fn underflow_past_singularity() {
-        let mut sys = Riccati;
-        let mut dp = DormandPrince54::new(1, DormandPrinceOptions::default());
-        let mut y = [1.0];
-        let r = dp.solve(&mut sys, 0.0, &mut y, 2.0, &mut [], &mut NoObserver);
-        match r {
-            Err(IntegrationError::StepSizeUnderflow { t, .. }) => {
-                assert!((t - 1.0).abs() < 1e-3, "t = {t}")
-            }
-            other => panic!("{other:?}"),
-        }
+        assert_underflows_at_the_pole(&mut DormandPrince54::new(1, DormandPrinceOptions::default()));
     }
 
     #[test]
     fn nan_derivative_is_reported_with_component() {
-        let mut sys = NanAfter { t_nan: 0.5 };
         let mut dp = DormandPrince54::new(3, DormandPrinceOptions::default());
-        let mut y = [1.0, 1.0, 1.0];
-        match dp.solve(&mut sys, 0.0, &mut y, 1.0, &mut [], &mut NoObserver) {
-            Err(IntegrationError::NonFinite { index, quantity, t }) => {
-                assert_eq!(index, 1);
-                assert_eq!(quantity, Quantity::Derivative);
-                assert!(t >= 0.5);
-            }
-            other => panic!("{other:?}"),
-        }
+        assert_reports_nan_derivative(&mut dp, 0.5);
         // NaN at the very start.
-        let mut sys = NanAfter { t_nan: -1.0 };
-        let mut y = [1.0, 1.0, 1.0];
-        match dp.solve(&mut sys, 0.0, &mut y, 1.0, &mut [], &mut NoObserver) {
-            Err(IntegrationError::NonFinite {
-                index: 1,
-                quantity: Quantity::Derivative,
-                t,
-            }) => {
-                assert_eq!(t, 0.0)
-            }
-            other => panic!("{other:?}"),
-        }
+        assert_eq!(assert_reports_nan_derivative(&mut dp, -1.0), 0.0);
     }
 
     #[test]

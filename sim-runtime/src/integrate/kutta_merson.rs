@@ -1024,22 +1024,8 @@ mod tests {
 
     #[test]
     fn adaptive_errors_decrease_with_tolerance() {
-        for p in problems() {
-            let mut prev = f64::INFINITY;
-            for tol in [1e-5, 1e-7, 1e-9, 1e-11] {
-                // INTEGSTP (the maximum step) large enough not to cap the step.
-                let mut km = KuttaMerson::new(p.y0.len(), 0.5, tol, tol);
-                let mut sys = p.sys();
-                let mut y = p.y0.clone();
-                km.solve(&mut sys, 0.0, &mut y, p.t1, &mut [], &mut NoObserver)
-                    .unwrap();
-                assert_eq!(km.t(), p.t1);
-                let e = max_err(&y, &p.exact(p.t1));
-                assert!(e < 1000.0 * tol, "{}: tol {tol}: {e}", p.name);
-                assert!(e < prev, "{}: tol {tol}: {e} prev {prev}", p.name);
-                prev = e;
-            }
-        }
+        // INTEGSTP (the maximum step) large enough not to cap the step.
+        assert_error_falls_with_tolerance(|n, tol| KuttaMerson::new(n, 0.5, tol, tol), &[1e-5, 1e-7, 1e-9, 1e-11], 1000.0);
     }
 
     #[test]
@@ -1093,27 +1079,8 @@ mod tests {
 
     #[test]
     fn nan_derivative_is_reported() {
-        let mut km = KuttaMerson::new(3, 0.1, 1e-8, 1e-8);
-        let mut y = [1.0, 1.0, 1.0];
-        let r = km.solve(
-            &mut NanAfter { t_nan: 0.25 },
-            0.0,
-            &mut y,
-            1.0,
-            &mut [],
-            &mut NoObserver,
-        );
-        match r {
-            Err(IntegrationError::NonFinite {
-                index: 1,
-                quantity,
-                t,
-            }) => {
-                assert_eq!(quantity, crate::integrate::Quantity::Derivative);
-                assert!(t > 0.25);
-            }
-            other => panic!("{other:?}"),
-        }
+        let t = assert_reports_nan_derivative(&mut KuttaMerson::new(3, 0.1, 1e-8, 1e-8), 0.25);
+        assert!(t > 0.25);
     }
 
     #[test]

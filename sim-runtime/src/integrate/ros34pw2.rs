@@ -1037,28 +1037,8 @@ mod tests {
 
     #[test]
     fn adaptive_tolerance_proportionality() {
-        for p in problems() {
-            let mut prev = f64::INFINITY;
-            for tol in [1e-4, 1e-6, 1e-8, 1e-10] {
-                let mut sys = p.sys();
-                let mut r = Ros34Pw2::new(
-                    p.y0.len(),
-                    Ros34Pw2Options {
-                        rtol: tol,
-                        atol: tol,
-                        ..Default::default()
-                    },
-                );
-                let mut y = p.y0.clone();
-                r.solve(&mut sys, 0.0, &mut y, p.t1, &mut [], &mut NoObserver)
-                    .unwrap();
-                assert_eq!(r.t(), p.t1);
-                let e = max_err(&y, &p.exact(p.t1));
-                assert!(e < 100.0 * tol, "{}: tol {tol} err {e}", p.name);
-                assert!(e < prev, "{}: tol {tol} err {e} prev {prev}", p.name);
-                prev = e;
-            }
-        }
+        let make = |n, tol| Ros34Pw2::new(n, Ros34Pw2Options { rtol: tol, atol: tol, ..Default::default() });
+        assert_error_falls_with_tolerance(make, &[1e-4, 1e-6, 1e-8, 1e-10], 100.0);
     }
 
     #[test]
@@ -1096,35 +1076,12 @@ mod tests {
 
     #[test]
     fn underflow_past_singularity() {
-        let mut r = Ros34Pw2::new(1, Ros34Pw2Options::default());
-        let mut y = [1.0];
-        match r.solve(&mut Riccati, 0.0, &mut y, 2.0, &mut [], &mut NoObserver) {
-            Err(IntegrationError::StepSizeUnderflow { t, .. }) => {
-                assert!((t - 1.0).abs() < 1e-3, "t = {t}")
-            }
-            other => panic!("{other:?}"),
-        }
+        assert_underflows_at_the_pole(&mut Ros34Pw2::new(1, Ros34Pw2Options::default()));
     }
 
     #[test]
     fn nan_derivative_is_reported_with_component() {
-        let mut r = Ros34Pw2::new(3, Ros34Pw2Options::default());
-        let mut y = [1.0, 1.0, 1.0];
-        match r.solve(
-            &mut NanAfter { t_nan: 0.5 },
-            0.0,
-            &mut y,
-            1.0,
-            &mut [],
-            &mut NoObserver,
-        ) {
-            Err(IntegrationError::NonFinite { index, quantity, t }) => {
-                assert_eq!(index, 1);
-                assert_eq!(quantity, Quantity::Derivative);
-                assert!(t >= 0.5);
-            }
-            other => panic!("{other:?}"),
-        }
+        assert_reports_nan_derivative(&mut Ros34Pw2::new(3, Ros34Pw2Options::default()), 0.5);
     }
 
     #[test]

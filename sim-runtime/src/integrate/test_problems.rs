@@ -7,7 +7,9 @@
 //! at `t = 1`), a stiff linear system, Van der Pol, and a system whose
 //! derivative becomes NaN.
 
-use super::system::{OdeSystem, RhsError};
+use super::events::{NoObserver, StopReason};
+use super::integrator::Integrator;
+use super::system::{IntegrationError, OdeSystem, Quantity, RhsError};
 
 /// y' = -y.
 pub(crate) struct Decay;
@@ -203,4 +205,50 @@ pub(crate) fn max_err(a: &[f64], b: &[f64]) -> f64 {
         .zip(b)
         .map(|(x, y)| (x - y).abs())
         .fold(0.0, f64::max)
+}
+
+/// On every problem, integrating with tolerances `tols` (decreasing) to the
+/// end ends exactly there, with an error below `bound * tol` that falls as
+/// the tolerance does. `make(n, tol)` builds the integrator.
+pub(crate) fn assert_error_falls_with_tolerance<I: Integrator>(make: impl Fn(usize, f64) -> I, tols: &[f64], bound: f64) {
+    for p in problems() {
+        let mut prev = f64::INFINITY;
+        for &tol in tols {
+            let mut integ = make(p.y0.len(), tol);
+            let mut sys = p.sys();
+            let mut y = p.y0.clone();
+            let r = integ.solve(&mut sys, 0.0, &mut y, p.t1, &mut [], &mut NoObserver).unwrap();
+            assert_eq!(r, StopReason::Reached);
+            assert_eq!(integ.t(), p.t1);
+            let e = max_err(&y, &p.exact(p.t1));
+            assert!(e < bound * tol, "{}: tol {tol} err {e}", p.name);
+            assert!(e < prev, "{}: tol {tol} err {e} prev {prev}", p.name);
+            prev = e;
+        }
+    }
+}
+
+/// A derivative whose second component turns NaN at `t_nan` is reported as
+/// non-finite, with its component and a time not before `t_nan`.
+pub(crate) fn assert_reports_nan_derivative<I: Integrator>(integ: &mut I, t_nan: f64) -> f64 {
+    let mut y = [1.0, 1.0, 1.0];
+    match integ.solve(&mut NanAfter { t_nan }, 0.0, &mut y, 1.0, &mut [], &mut NoObserver) {
+        Err(IntegrationError::NonFinite { index, quantity, t }) => {
+            assert_eq!(index, 1);
+            assert_eq!(quantity, Quantity::Derivative);
+            assert!(t >= t_nan, "t = {t}");
+            t
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+/// Integrating `y' = y²`, `y(0) = 1` past its pole at t = 1 fails near the
+/// pole with a step-size underflow, not a hang.
+pub(crate) fn assert_underflows_at_the_pole<I: Integrator>(integ: &mut I) {
+    let mut y = [1.0];
+    match integ.solve(&mut Riccati, 0.0, &mut y, 2.0, &mut [], &mut NoObserver) {
+        Err(IntegrationError::StepSizeUnderflow { t, .. }) => assert!((t - 1.0).abs() < 1e-3, "t = {t}"),
+        other => panic!("{other:?}"),
+    }
 }
