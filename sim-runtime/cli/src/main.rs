@@ -106,7 +106,7 @@ enum Command {
     /// Run the thesis's chapter-3 experiments and write a report (REPORT.md, CSV, plots), each number beside the thesis's.
     Reproduce {
         /// Use the shipped controls instead of optimising every swing afresh (seconds instead of minutes).
-        #[arg(long)]
+        #[arg(long, conflicts_with_all = ["method", "seed", "budget"])]
         quick: bool,
         /// Folder of the report.
         #[arg(long)]

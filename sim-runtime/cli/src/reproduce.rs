@@ -382,8 +382,8 @@ fn ball_reach(report: &mut String, out: &Path, swings: &Swings) -> Result<(), Re
     let (limit, pose) = reach.last_reaching_angle(start);
     writeln!(
         report,
-        "\nFrom the start (QA3 = {:.0}°) forward, the ball can be reached up to QA3 = {:.1}° (then QB3 {:.0}°, QB1 {:.0}°, QC3 {:.0}°): \
-         the shoulder has moved away from it. Later the club, 1.13 m from wrist to clubhead, cannot cover the distance.\n",
+        "\nFrom the start (QA3 = {:.0}°) forward, the clubhead can reach the ball up to QA3 = {:.1}°, in the pose QB3 {:.0}°, \
+         QB1 {:.0}°, QC3 {:.0}°; past it, as the torso turns the shoulder away, no pose of arm and wrist reaches it.\n",
         start.to_degrees(),
         limit.to_degrees(),
         pose[1].to_degrees(),
