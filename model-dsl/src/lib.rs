@@ -21,7 +21,6 @@ mod summary;
 pub mod units;
 
 pub use check::{Checked, check};
-pub use check::sym3_eigenvalues;
 pub use diag::{Diagnostic, Diagnostics, Severity};
 pub use model::{Model, ModelSpans};
 pub use source::{FileId, SourceMap, Span};

@@ -15,7 +15,6 @@ mod lower;
 mod statements;
 mod validate;
 
-pub use validate::sym3_eigenvalues;
 
 use crate::ast::Stmt;
 use crate::diag::Diagnostics;

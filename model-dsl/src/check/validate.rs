@@ -239,7 +239,7 @@ impl Checker<'_> {
             let Some(v) = vals else { continue };
             let at = self.inertia_at[&b];
             let m = [[v[0], v[3], v[5]], [v[3], v[1], v[4]], [v[5], v[4], v[2]]];
-            let eig = sym3_eigenvalues(m);
+            let eig = gsim_system::sym3_eigenvalues(m);
             let scale = eig.iter().map(|e| e.abs()).fold(0.0_f64, f64::max).max(f64::MIN_POSITIVE);
             if v.iter().any(|x| !x.is_finite()) {
                 self.error(at, format!("the inertia of `{name}` is not finite"));
@@ -539,53 +539,4 @@ fn matmul3(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
         }
     }
     m
-}
-
-/// Eigenvalues of a symmetric 3×3 matrix, ascending (cyclic Jacobi: accurate
-/// also for repeated eigenvalues, unlike the closed-form trigonometric method).
-pub fn sym3_eigenvalues(mut a: [[f64; 3]; 3]) -> [f64; 3] {
-    for _sweep in 0..50 {
-        let off = a[0][1].powi(2) + a[0][2].powi(2) + a[1][2].powi(2);
-        let diag = a[0][0].powi(2) + a[1][1].powi(2) + a[2][2].powi(2);
-        if off <= 1e-30 * diag || off == 0.0 {
-            break;
-        }
-        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
-            if a[p][q] == 0.0 {
-                continue;
-            }
-            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let t = if theta == 0.0 { 1.0 } else { t };
-            let c = 1.0 / (t * t + 1.0).sqrt();
-            let s = t * c;
-            let mut r = a;
-            for k in 0..3 {
-                r[k][p] = c * a[k][p] - s * a[k][q];
-                r[k][q] = s * a[k][p] + c * a[k][q];
-            }
-            let mut n = r;
-            for k in 0..3 {
-                n[p][k] = c * r[p][k] - s * r[q][k];
-                n[q][k] = s * r[p][k] + c * r[q][k];
-            }
-            a = n;
-        }
-    }
-    let mut e = [a[0][0], a[1][1], a[2][2]];
-    e.sort_by(f64::total_cmp);
-    e
-}
-
-#[cfg(test)]
-mod tests {
-    use super::sym3_eigenvalues;
-
-    #[test]
-    fn jacobi_eigenvalues() {
-        let e = sym3_eigenvalues([[2.0, 1.0, 0.0], [1.0, 2.0, 0.0], [0.0, 0.0, 5.0]]);
-        assert!((e[0] - 1.0).abs() < 1e-14 && (e[1] - 3.0).abs() < 1e-14 && (e[2] - 5.0).abs() < 1e-14, "{e:?}");
-        let e = sym3_eigenvalues([[1e-3, 0.0, 0.0], [0.0, 1e-3, 0.0], [0.0, 0.0, 6e-4]]);
-        assert_eq!(e, [6e-4, 1e-3, 1e-3]);
-    }
 }

@@ -315,5 +315,8 @@ mod tests {
     fn eigenvalues() {
         let e = sym3_eigenvalues([[2.0, 1.0, 0.0], [1.0, 2.0, 0.0], [0.0, 0.0, 5.0]]);
         assert!((e[0] - 1.0).abs() < 1e-14 && (e[1] - 3.0).abs() < 1e-14 && (e[2] - 5.0).abs() < 1e-14);
+        // Repeated eigenvalues come out exactly.
+        let e = sym3_eigenvalues([[1e-3, 0.0, 0.0], [0.0, 1e-3, 0.0], [0.0, 0.0, 6e-4]]);
+        assert_eq!(e, [6e-4, 1e-3, 1e-3]);
     }
 }
