@@ -1294,17 +1294,7 @@ mod tests {
 
     #[test]
     fn identical_across_thread_counts() {
-        let in_pool = |threads| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap()
-                .install(|| small_run(42))
-        };
-        let one = serde_json::to_string(&in_pool(1)).unwrap();
-        let four = serde_json::to_string(&in_pool(4)).unwrap();
-        assert_eq!(one, four);
-        assert_ne!(one, serde_json::to_string(&small_run(43)).unwrap());
+        crate::optimize::assert_same_on_any_thread_count(small_run, 42);
     }
 
     #[test]

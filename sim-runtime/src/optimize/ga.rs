@@ -678,17 +678,7 @@ mod tests {
 
     #[test]
     fn identical_across_thread_counts() {
-        let in_pool = |threads| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap()
-                .install(|| run_ga(99, 80))
-        };
-        let one = serde_json::to_string(&in_pool(1)).unwrap();
-        let four = serde_json::to_string(&in_pool(4)).unwrap();
-        assert_eq!(one, four);
-        assert_ne!(one, serde_json::to_string(&run_ga(100, 80)).unwrap());
+        crate::optimize::assert_same_on_any_thread_count(|seed| run_ga(seed, 80), 99);
     }
 
     #[test]

@@ -125,3 +125,14 @@ impl Direction {
         self.score(a) > self.score(b)
     }
 }
+
+/// Checks that a seeded run gives the same result on one thread as on four
+/// (compared as JSON, to the last bit), and another seed a different one.
+#[cfg(test)]
+pub(crate) fn assert_same_on_any_thread_count<R: serde::Serialize>(run: impl Fn(u64) -> R + Sync, seed: u64) {
+    let json = |r: R| serde_json::to_string(&r).expect("serializes");
+    let in_pool = |threads| rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool").install(|| json(run(seed)));
+    let one = in_pool(1);
+    assert_eq!(one, in_pool(4));
+    assert_ne!(one, json(run(seed + 1)));
+}
