@@ -21,6 +21,7 @@ use crate::Reported;
 use crate::optimize::{SearchMethod, search};
 use crate::swing::{Pick, Setup, Simulated, controls, setup, simulate};
 use serde_json::{Map, Value, json};
+use sim_runtime::metrics::SwingMetrics;
 use sim_runtime::objective::Objective;
 use sim_runtime::report::write_line_plot;
 use sim_runtime::scenario::control_names;
@@ -99,9 +100,13 @@ struct Pairing {
 
 impl Pairing {
     fn metric(&self, key: &str) -> f64 {
-        let v = serde_json::to_value(&self.sim.metrics).expect("metrics serialize");
-        v[key].as_f64().unwrap_or(f64::NAN)
+        metric(&self.sim.metrics, key)
     }
+}
+
+/// A metric by its SWING JSON key (the tables name rows by them).
+fn metric(m: &SwingMetrics, key: &str) -> f64 {
+    serde_json::to_value(m).expect("metrics serialize")[key].as_f64().unwrap_or(f64::NAN)
 }
 
 /// Every pairing, simulated.
@@ -314,10 +319,9 @@ fn com_position(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Repo
             let mut s = p.setup.clone();
             s.constants[k] *= factor;
             let sim = simulate(&s, &p.controls, Method::DEFAULT)?;
-            let v = serde_json::to_value(&sim.metrics).expect("metrics serialize");
-            let ours = v[key].as_f64().unwrap_or(f64::NAN);
+            let ours = metric(&sim.metrics, key);
             cells.push(format!("{ours:.2} ({t:.2})"));
-            writeln!(csv, "{constant},{condition},{},{},{},{t}", s.constants[k], v["lead_cm"], v["toe_down_cm"]).unwrap();
+            writeln!(csv, "{constant},{condition},{},{},{},{t}", s.constants[k], sim.metrics.lead_cm, sim.metrics.toe_down_cm).unwrap();
             series.push((condition.to_string(), sim.rows.iter().map(|r| (r.t, 100.0 * r.outputs[o])).collect()));
         }
         writeln!(report, "| {constant} | {label} | {} |", cells.join(" | ")).unwrap();
@@ -379,17 +383,19 @@ fn ball_reach(report: &mut String, out: &Path, swings: &Swings) -> Result<(), Re
         writeln!(csv, "{},{},{},{},{miss}", q.setup.golfer, q.setup.club, angle.to_degrees(), 100.0 * closest).unwrap();
     }
     let start = p.setup.system.info().initial_q[qa3];
-    let (limit, pose) = reach.last_reaching_angle(start);
-    writeln!(
-        report,
-        "\nFrom the start (QA3 = {:.0}°) forward, the clubhead can reach the ball up to QA3 = {:.1}°, in the pose QB3 {:.0}°, \
-         QB1 {:.0}°, QC3 {:.0}°; past it, as the torso turns the shoulder away, no pose of arm and wrist reaches it.\n",
-        start.to_degrees(),
-        limit.to_degrees(),
-        pose[1].to_degrees(),
-        pose[2].to_degrees(),
-        pose[3].to_degrees()
-    )
+    match reach.last_reaching_angle(start) {
+        Some((limit, pose)) => writeln!(
+            report,
+            "\nFrom the start (QA3 = {:.0}°) forward, the clubhead can reach the ball up to QA3 = {:.1}°, in the pose QB3 {:.0}°, \
+             QB1 {:.0}°, QC3 {:.0}°; past it, as the torso turns the shoulder away, no pose of arm and wrist reaches it.\n",
+            start.to_degrees(),
+            limit.to_degrees(),
+            pose[1].to_degrees(),
+            pose[2].to_degrees(),
+            pose[3].to_degrees()
+        ),
+        None => writeln!(report, "\nAt the start (QA3 = {:.0}°) no pose of arm and wrist reaches the ball already.\n", start.to_degrees()),
+    }
     .unwrap();
     writeln!(report, "CSV: `ball_reach.csv`.\n").unwrap();
     write(out, "ball_reach.csv", &csv)
@@ -470,12 +476,17 @@ impl<'a> Reach<'a> {
     }
 
     /// The largest torso angle past `start` (within a half turn) at which the
-    /// ball can be reached, by bisection, and the reaching pose.
-    fn last_reaching_angle(&self, start: f64) -> (f64, [f64; 4]) {
+    /// ball can be reached, by bisection, and the reaching pose; `None` when
+    /// it is out of reach at `start` already.
+    fn last_reaching_angle(&self, start: f64) -> Option<(f64, [f64; 4])> {
         let (mut lo, mut hi) = (start, start + std::f64::consts::PI);
-        let mut pose = self.closest(lo).1;
-        if self.closest(hi).0 <= REACHED {
-            return (hi, self.closest(hi).1);
+        let (d, mut pose) = self.closest(lo);
+        if d > REACHED {
+            return None;
+        }
+        let (d, far) = self.closest(hi);
+        if d <= REACHED {
+            return Some((hi, far));
         }
         while hi - lo > 1e-4 {
             let mid = 0.5 * (lo + hi);
@@ -486,7 +497,7 @@ impl<'a> Reach<'a> {
                 hi = mid;
             }
         }
-        (lo, pose)
+        Some((lo, pose))
     }
 }
 
@@ -518,12 +529,14 @@ mod tests {
     fn the_last_reaching_torso_angle_separates_reach_from_none() {
         let s = reach_of_medium();
         let reach = Reach::new(&s).unwrap();
-        let (limit, pose) = reach.last_reaching_angle(270f64.to_radians());
+        let (limit, pose) = reach.last_reaching_angle(270f64.to_radians()).expect("within reach at the start");
         assert!(limit > 300f64.to_radians() && limit < 350f64.to_radians(), "{}", limit.to_degrees());
         // The last reaching pose is the squaring rotation of §4.3: the arm
         // turned about its long axis by about a quarter turn, the wrist still cocked.
         assert!((pose[2].to_degrees().abs() - 90.0).abs() < 20.0 && pose[3].to_degrees().abs() > 20.0, "{pose:?}");
         assert!(reach.closest(pose[0]).0 <= REACHED);
         assert!(reach.closest(limit + 1e-2).0 > REACHED);
+        // Started where the ball is out of reach, there is no such angle.
+        assert!(reach.last_reaching_angle(0.0).is_none());
     }
 }
