@@ -314,3 +314,23 @@ fn reproduce_quick_reports_the_shipped_swings_beside_the_thesis() {
     assert_eq!(code, 1);
     assert!(err.starts_with("error: cannot create"), "{err}");
 }
+
+#[test]
+fn reproduce_optimises_every_swing_without_quick() {
+    // A tiny budget: this checks the path, not the optima.
+    let dir = scratch_dir("reproduce-optimised");
+    let (code, _, err) = gsim(&["reproduce", "--budget", "48", "--seed", "5", "--out", &dir.display().to_string()]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(err.lines().filter(|l| l.starts_with("optimising golfer")).count(), 12, "{err}");
+    let report = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
+    assert!(report.contains("`gsim reproduce --method cmaes --seed 5 --budget 48`"), "{report}");
+    let controls = json(&std::fs::read_to_string(dir.join("controls.json")).unwrap());
+    let controls = controls.as_object().unwrap();
+    assert_eq!(controls.len(), 12);
+    // The searches hold the scenario's fixed controls, and are not the shipped swings.
+    let shipped = json(&std::fs::read_to_string(models().join("golfer6.swing.json")).unwrap());
+    for (pairing, c) in controls {
+        assert_eq!(c["TORSO.onset"], 0.0, "{pairing}");
+        assert_ne!(c, &shipped["controls"][pairing], "{pairing}");
+    }
+}
