@@ -7,6 +7,7 @@ pub mod metrics;
 pub mod muscle;
 pub mod objective;
 pub mod optimize;
+pub mod replay;
 pub mod report;
 pub mod scenario;
 pub mod swing;

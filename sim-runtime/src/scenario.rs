@@ -195,6 +195,27 @@ pub struct Scenario {
     /// Shipped controls: `"golfer/club"` → control name → value (s).
     #[serde(default)]
     pub controls: BTreeMap<String, BTreeMap<String, f64>>,
+    /// How the club alone replays a swing's grip loads (§2.3.3), if it can.
+    #[serde(default)]
+    pub club_replay: Option<ClubReplaySpec>,
+}
+
+/// The club alone, driven by the loads a swing applied at the grip (the
+/// thesis's §2.3.3): which model, which of the swing's values drive it and
+/// start it. Names on the right are the swing model's outputs, inputs (as
+/// applied, holding torques included), coordinates or speeds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClubReplaySpec {
+    /// The club model, relative to the scenario file; its parameter sets
+    /// carry the scenario's club names.
+    pub model: String,
+    /// Club-model input → the swing value that drives it.
+    pub loads: BTreeMap<String, String>,
+    /// The club-model input that is the grip force along the shaft (radial).
+    pub radial: String,
+    /// Club-model coordinate or speed → the swing value it starts from.
+    pub initial: BTreeMap<String, String>,
 }
 
 /// A scenario problem, with the file it came from.
@@ -260,9 +281,18 @@ impl Scenario {
             name: golfer.to_string(),
             choices: self.golfers.keys().cloned().collect::<Vec<_>>().join(", "),
         })?;
-        let club_set = &self.club(club)?.parameters;
+        Self::with_sets(info, [golfer_set, &self.club(club)?.parameters])
+    }
+
+    /// The constants of `info` (a model of the club alone, such as the
+    /// club replay's) with only the club's parameter set applied.
+    pub fn club_constants(&self, info: &gsim_system::ModelInfo, club: &str) -> Result<Vec<f64>, ScenarioError> {
+        Self::with_sets(info, [&self.club(club)?.parameters])
+    }
+
+    fn with_sets<'n>(info: &gsim_system::ModelInfo, sets: impl IntoIterator<Item = &'n String>) -> Result<Vec<f64>, ScenarioError> {
         let mut constants = info.constant_defaults.clone();
-        for set in [golfer_set, club_set] {
+        for set in sets {
             let p = info.parameter_sets.iter().find(|p| &p.name == set).ok_or_else(|| ScenarioError::Unknown {
                 model: info.name.clone(),
                 what: "parameter set",

@@ -11,6 +11,8 @@
 //!   with the shaft and reversed, on Golfer-Medium's Club-Regular swing;
 //! - §3.1.1, §3.2.3, §3.3.1.3: that swing's timing, radial grip force and
 //!   swing plane;
+//! - §3.2.3 (Figs 3.2.3.1–2): the club alone driven by that swing's grip
+//!   loads, with the radial force removed and isolated;
 //! - and, ours, how close the clubhead can come to the ball at all, pose by
 //!   pose, at the torso angle of each impact.
 //!
@@ -23,6 +25,7 @@ use crate::swing::{Pick, Setup, Simulated, controls, setup, simulate};
 use serde_json::{Map, Value, json};
 use sim_runtime::metrics::SwingMetrics;
 use sim_runtime::objective::Objective;
+use sim_runtime::replay::{ClubReplay, GripLoads, ReplayRow};
 use sim_runtime::report::write_line_plot;
 use sim_runtime::scenario::control_names;
 use sim_runtime::swing::{Method, Swing, SwingOptions};
@@ -73,6 +76,24 @@ const THESIS_SWEEP_MEDIUM: (f64, f64) = (46.10, 44.98);
 const COM_TOE: (&str, [f64; 3]) = ("L13", [-2.26, 0.69, 3.60]);
 const COM_LEAD: (&str, [f64; 3]) = ("L14", [6.25, 3.97, 1.21]);
 const COM_CONDITIONS: [(&str, f64); 3] = [("normal", 1.0), ("in-line", 0.0), ("reversed", -1.0)];
+
+/// §3.2.3: the club alone under Golfer-Medium/Club-Regular's grip loads, all
+/// of them, without the radial force and with it alone; the thesis's lead and
+/// toe at impact (cm) for each.
+const GRIP_LOADS: [(GripLoads, &str, f64, f64); 3] = [
+    (GripLoads::Recorded, "all (the swing again)", 6.25, -2.26),
+    (GripLoads::RadialRemoved, "radial force removed", 4.72, -1.02),
+    (GripLoads::RadialOnly, "radial force alone", 1.22, -1.33),
+];
+/// How the swing whose loads are replayed is recorded: DOPRI5, whose steps
+/// the shaft dampers keep to tens of microseconds, so that the loads
+/// interpolated between them drive the club as in the swing.
+const REPLAY_RECORDING: Method = Method::DormandPrince { rtol: 1e-9, atol: 1e-11 };
+/// Tolerances of the replays.
+const REPLAY_RTOL: f64 = 1e-9;
+const REPLAY_ATOL: f64 = 1e-11;
+/// Sampling of the replays' CSV and plots (s).
+const REPLAY_SAMPLE: f64 = 2e-4;
 
 /// The pose of the reach analysis: the torso angle, the arm's angle in its
 /// plane, its rotation about its long axis, the wrist; and the clubhead to
@@ -162,9 +183,9 @@ pub(crate) fn run(r: &Request<'_>) -> Result<(), Reported> {
     stiffness_sweep(&mut report, out, &swings)?;
     com_position(&mut report, out, swings.get(MEDIUM, REGULAR))?;
     timing(&mut report, swings.get(MEDIUM, REGULAR));
+    radial_force(&mut report, out, swings.get(MEDIUM, REGULAR))?;
     ball_reach(&mut report, out, &swings)?;
     writeln!(report, "## Not reproduced\n").unwrap();
-    writeln!(report, "- §3.2.3's swing with the radial grip force removed: that changes the model's loads, not its constants or controls.").unwrap();
     writeln!(report, "- §3.3's live golfers (high-speed video).").unwrap();
 
     let mut all = Map::new();
@@ -355,6 +376,78 @@ fn timing(report: &mut String, p: &Pairing) {
         m.impact_time - m.time_to_max_radial_force
     )
     .unwrap();
+}
+
+/// §3.2.3 (Figs 3.2.3.1–2): the club alone, driven by the grip loads of
+/// Golfer-Medium's Club-Regular swing — all of them, all but the radial
+/// force, the radial force alone — as the scenario's club replay says.
+fn radial_force(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Reported> {
+    writeln!(report, "## §3.2.3: the radial grip force removed and isolated (Golfer-{MEDIUM}, Club-{REGULAR})\n").unwrap();
+    let scenario = &p.setup.scenario;
+    let Some(spec) = &scenario.club_replay else {
+        writeln!(report, "The scenario names no club model to replay the grip loads with (`club_replay`).\n").unwrap();
+        return Ok(());
+    };
+    let club = models::find(Path::new(&spec.model)).ok_or_else(|| err(format!("the club replay's model `{}` is not bundled", spec.model)))?.system;
+    let constants = scenario.club_constants(club.info(), &p.setup.club).map_err(err)?;
+    let sim = simulate(&p.setup, &p.controls, REPLAY_RECORDING)?;
+    let replay = ClubReplay::new(club, constants, spec, p.setup.system.info(), &sim.rows).map_err(err)?;
+    let info = club.info();
+    let metrics = &scenario.metrics;
+    let output = |name: &str| info.output(name).ok_or_else(|| err(format!("the club model `{}` has no output `{name}`", info.name)));
+    let (lead, toe, speed) = (output(&metrics.lead)?, output(&metrics.droop)?, output(&metrics.speed)?);
+    writeln!(
+        report,
+        "`{}` alone, started where the swing's club starts and driven by the loads the golfer applied at the grip (`club_replay` in the scenario; \
+        the radial force is `{}`, along the shaft).\n",
+        spec.model, spec.radial
+    )
+    .unwrap();
+    writeln!(report, "| grip loads | lead at impact (cm) | toe-up (+) / toe-down (-) at impact (cm) | clubhead speed at impact (m/s) |").unwrap();
+    writeln!(report, "| --- | --- | --- | --- |").unwrap();
+    let mut csv = String::from("loads,t_s,lead_cm,toe_down_cm,clubhead_speed\n");
+    let (mut leads, mut toes) = (Vec::new(), Vec::new());
+    for (loads, label, thesis_lead, thesis_toe) in GRIP_LOADS {
+        let rows = replay.run(loads, REPLAY_RTOL, REPLAY_ATOL).map_err(|e| err(format!("the club replay ({label}) failed: {e}")))?;
+        let last = rows.last().expect("a replay records its start and end");
+        // The replay takes tens of thousands of steps; a sample every
+        // REPLAY_SAMPLE seconds (and the impact) draws the same curves.
+        let mut next = f64::NEG_INFINITY;
+        let rows: Vec<&ReplayRow> = rows
+            .iter()
+            .filter(|r| {
+                let keep = r.t >= next || std::ptr::eq(*r, last);
+                if keep {
+                    next = r.t + REPLAY_SAMPLE;
+                }
+                keep
+            })
+            .collect();
+        writeln!(
+            report,
+            "| {label} | {:.2} ({thesis_lead:.2}) | {:.2} ({thesis_toe:.2}) | {:.2} |",
+            100.0 * last.outputs[lead],
+            100.0 * last.outputs[toe],
+            last.outputs[speed]
+        )
+        .unwrap();
+        for r in &rows {
+            writeln!(csv, "{label},{},{},{},{}", r.t, 100.0 * r.outputs[lead], 100.0 * r.outputs[toe], r.outputs[speed]).unwrap();
+        }
+        leads.push((label.to_string(), rows.iter().map(|r| (r.t, 100.0 * r.outputs[lead])).collect()));
+        toes.push((label.to_string(), rows.iter().map(|r| (r.t, 100.0 * r.outputs[toe])).collect()));
+    }
+    let swing_lead = 100.0 * sim.rows.last().expect("recorded").outputs[p.setup.system.info().output(&metrics.lead).expect("measured")];
+    writeln!(
+        report,
+        "\nThe swing itself: lead {swing_lead:.4} cm at impact ({} recorded steps, DOPRI5). CSV: `radial_force.csv`; plots `radial_force_lead.png`, \
+        `radial_force_toe.png` (and `.svg`).\n",
+        sim.rows.len()
+    )
+    .unwrap();
+    write_line_plot(out, "radial_force_lead", "Lead (+) / lag (-) under the grip loads", "t (s)", "cm", leads).map_err(err)?;
+    write_line_plot(out, "radial_force_toe", "Toe-up (+) / toe-down (-) under the grip loads", "t (s)", "cm", toes).map_err(err)?;
+    write(out, "radial_force.csv", &csv)
 }
 
 /// Where the ball can be reached: at the torso angle of each impact, the

@@ -268,15 +268,15 @@ fn reproduce_quick_reports_the_shipped_swings_beside_the_thesis() {
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("REPORT.md"), "{out}");
     let report = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
-    for heading in ["## Table 3.1.2.1", "## Table 3.2.1.1", "## §3.1.3", "## §3.2.2", "## §3.1.1", "## Reaching the ball", "## Not reproduced"] {
+    for heading in ["## Table 3.1.2.1", "## Table 3.2.1.1", "## §3.1.3", "## §3.2.2", "## §3.1.1", "## §3.2.3", "## Reaching the ball", "## Not reproduced"] {
         assert!(report.contains(heading), "REPORT.md lacks `{heading}`:\n{report}");
     }
     // The thesis's value stands beside ours.
     assert!(report.contains("(44.98)"), "{report}");
-    for f in ["table_3_1_2_1.csv", "table_3_2_1_1.csv", "stiffness_sweep.csv", "com_position.csv", "ball_reach.csv", "controls.json"]
+    for f in ["table_3_1_2_1.csv", "table_3_2_1_1.csv", "stiffness_sweep.csv", "com_position.csv", "radial_force.csv", "ball_reach.csv", "controls.json"]
         .into_iter()
         .map(String::from)
-        .chain(["stiffness_sweep_slow", "stiffness_sweep_medium", "stiffness_sweep_fast", "com_L13", "com_L14"].iter().flat_map(|p| [format!("{p}.png"), format!("{p}.svg")]))
+        .chain(["stiffness_sweep_slow", "stiffness_sweep_medium", "stiffness_sweep_fast", "com_L13", "com_L14", "radial_force_lead", "radial_force_toe"].iter().flat_map(|p| [format!("{p}.png"), format!("{p}.svg")]))
     {
         let len = std::fs::metadata(dir.join(&f)).map(|m| m.len()).unwrap_or(0);
         assert!(len > 30, "{f} missing or empty");
@@ -297,6 +297,11 @@ fn reproduce_quick_reports_the_shipped_swings_beside_the_thesis() {
     let com = std::fs::read_to_string(dir.join("com_position.csv")).unwrap();
     let normal: f64 = com.lines().find(|l| l.starts_with("L14,normal,")).unwrap().split(',').nth(3).unwrap().parse().unwrap();
     assert!((normal - swing["lead_cm"].as_f64().unwrap()).abs() < 1e-9, "{normal}");
+    // With every grip load the club alone repeats the swing (the swing
+    // recorded with DOPRI5 here, with the default method by `gsim swing`).
+    let radial = std::fs::read_to_string(dir.join("radial_force.csv")).unwrap();
+    let replayed: f64 = radial.lines().filter(|l| l.starts_with("all ")).last().unwrap().split(',').nth(2).unwrap().parse().unwrap();
+    assert!((replayed - swing["lead_cm"].as_f64().unwrap()).abs() < 1e-3, "{replayed}");
     // No pose reaches the ball at the torso angle of any shipped impact.
     let reach = std::fs::read_to_string(dir.join("ball_reach.csv")).unwrap();
     assert_eq!(reach.lines().count(), 13, "{reach}");
