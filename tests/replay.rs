@@ -64,7 +64,9 @@ fn the_radial_force_pulls_the_head_into_lead_and_toe_down() {
     let replay = ClubReplay::new(club_system(), club_constants(), spec, g.system.info(), &swing_rows).unwrap();
     let ci = club_system().info();
     let run = |loads| replay.run(loads, RTOL, ATOL).expect("the replay integrates");
-    let (all, removed, only) = (run(GripLoads::Recorded), run(GripLoads::RadialRemoved), run(GripLoads::RadialOnly));
+    let radial = replay.radial();
+    assert_eq!(radial, "FG1");
+    let (all, removed, only) = (run(GripLoads::Recorded), run(GripLoads::Without(radial)), run(GripLoads::Only(radial)));
     let lead = |r: &[ReplayRow]| at_end(ci, r, "FACELEAD");
     let toe = |r: &[ReplayRow]| at_end(ci, r, "DROOP");
     // §1.2.5.2: the radial force acting on the offset head can only bend
@@ -92,9 +94,12 @@ fn a_spec_that_does_not_fit_the_models_is_an_error() {
     assert!(matches!(make(&spec, &swing_rows), Some(ReplayError::UnknownSwingName { .. })));
     let mut spec = good.clone();
     spec.initial.remove("WC2");
-    assert_eq!(make(&spec, &swing_rows), Some(ReplayError::UnstartedState { name: "WC2".into() }));
+    assert!(matches!(make(&spec, &swing_rows), Some(ReplayError::UnstartedState { name }) if name == "WC2"));
     let mut spec = good.clone();
     spec.radial = "FG9".into();
-    assert_eq!(make(&spec, &swing_rows), Some(ReplayError::RadialNotALoad { name: "FG9".into() }));
-    assert_eq!(make(&good, &swing_rows[..1]), Some(ReplayError::TooShort(1)));
+    assert!(matches!(make(&spec, &swing_rows), Some(ReplayError::RadialNotALoad { name }) if name == "FG9"));
+    assert!(matches!(make(&good, &swing_rows[..1]), Some(ReplayError::TooShort(1))));
+    // A load to remove that drives nothing is an error too, not a no-op.
+    let replay = ClubReplay::new(club_system(), club_constants(), &good, g.system.info(), &swing_rows).unwrap();
+    assert!(matches!(replay.run(GripLoads::Without("FG7"), RTOL, ATOL), Err(ReplayError::UnknownLoad { name, .. }) if name == "FG7"));
 }

@@ -20,19 +20,20 @@ use crate::metrics::Row;
 use crate::scenario::ClubReplaySpec;
 use gsim_system::{ModelInfo, Scratch, System};
 
-/// Which recorded grip loads drive the club.
+/// Which recorded grip loads drive the club, by the club-model input they
+/// drive ([`ClubReplay::loads`]; [`ClubReplay::radial`] names the radial one).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum GripLoads {
+pub enum GripLoads<'n> {
     /// All of them: the club moves as in the swing.
     Recorded,
-    /// All but the radial force (§3.2.3, Fig. 3.2.3.1).
-    RadialRemoved,
-    /// The radial force alone (Fig. 3.2.3.2).
-    RadialOnly,
+    /// All but this one (§3.2.3, Fig. 3.2.3.1: the radial force removed).
+    Without(&'n str),
+    /// This one alone (Fig. 3.2.3.2: the radial force isolated).
+    Only(&'n str),
 }
 
 /// A replay that cannot be set up.
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
     /// A name of the spec the club model lacks.
     #[error("club replay: the club model `{model}` has no {what} `{name}`")]
@@ -67,6 +68,17 @@ pub enum ReplayError {
     /// Fewer than two recorded steps.
     #[error("club replay: the swing recorded {0} steps; at least two are needed")]
     TooShort(usize),
+    /// A load asked to be removed or isolated that drives nothing.
+    #[error("club replay: `{name}` is not one of the loads ({loads})")]
+    UnknownLoad {
+        /// The name.
+        name: String,
+        /// The loads there are.
+        loads: String,
+    },
+    /// The club's equations could not be integrated.
+    #[error("club replay: {0}")]
+    Integration(#[from] IntegrationError),
 }
 
 /// One accepted step of a replay.
@@ -119,7 +131,9 @@ pub struct ClubReplay<'a> {
     loads: Vec<f64>,
     /// Club-model input index of each load.
     load_inputs: Vec<usize>,
-    radial: usize,
+    /// The club-model inputs the loads drive, in `loads` order.
+    load_names: Vec<String>,
+    radial: String,
 }
 
 impl<'a> ClubReplay<'a> {
@@ -146,7 +160,9 @@ impl<'a> ClubReplay<'a> {
             load_inputs.push(info.inputs.iter().position(|n| n == input).ok_or_else(|| club_name("input", input))?);
             sources.push(source(from)?);
         }
-        let radial = spec.loads.keys().position(|n| n == &spec.radial).ok_or_else(|| ReplayError::RadialNotALoad { name: spec.radial.clone() })?;
+        if !spec.loads.contains_key(&spec.radial) {
+            return Err(ReplayError::RadialNotALoad { name: spec.radial.clone() });
+        }
         let states: Vec<&String> = info.coordinates.iter().chain(&info.speeds).collect();
         let mut y0 = vec![f64::NAN; states.len()];
         for (state, from) in &spec.initial {
@@ -158,7 +174,8 @@ impl<'a> ClubReplay<'a> {
         }
         let times = rows.iter().map(|r| r.t).collect();
         let loads = rows.iter().flat_map(|r| sources.iter().map(|s| s.read(r))).collect();
-        Ok(ClubReplay { system: club, constants, y0, times, loads, load_inputs, radial })
+        let load_names = spec.loads.keys().cloned().collect();
+        Ok(ClubReplay { system: club, constants, y0, times, loads, load_inputs, load_names, radial: spec.radial.clone() })
     }
 
     /// The club model.
@@ -166,13 +183,37 @@ impl<'a> ClubReplay<'a> {
         self.system.info()
     }
 
+    /// The club-model inputs the recorded loads drive.
+    pub fn loads(&self) -> &[String] {
+        &self.load_names
+    }
+
+    /// The load that is the radial grip force.
+    pub fn radial(&self) -> &str {
+        &self.radial
+    }
+
     /// Integrates the club from the swing's first recorded step to its last
     /// under `loads` (ROS34PW2 at `rtol`, `atol`), with every club output at
     /// each accepted step.
-    pub fn run(&self, loads: GripLoads, rtol: f64, atol: f64) -> Result<Vec<ReplayRow>, IntegrationError> {
+    pub fn run(&self, loads: GripLoads<'_>, rtol: f64, atol: f64) -> Result<Vec<ReplayRow>, ReplayError> {
         let info = self.system.info();
         let (t0, t_end) = (self.times[0], *self.times.last().expect("at least two steps"));
-        let mut driven = Driven::new(self, loads);
+        let index = |name: &str| {
+            self.load_names.iter().position(|n| n == name).ok_or_else(|| ReplayError::UnknownLoad { name: name.to_string(), loads: self.load_names.join(", ") })
+        };
+        let keep: Vec<bool> = match loads {
+            GripLoads::Recorded => vec![true; self.load_names.len()],
+            GripLoads::Without(name) => {
+                let j = index(name)?;
+                (0..self.load_names.len()).map(|k| k != j).collect()
+            }
+            GripLoads::Only(name) => {
+                let j = index(name)?;
+                (0..self.load_names.len()).map(|k| k == j).collect()
+            }
+        };
+        let mut driven = Driven::new(self, keep);
         let n = self.y0.len();
         let mut integ = Ros34Pw2::new(n, Ros34Pw2Options { rtol, atol, ..Ros34Pw2Options::default() });
         let mut y = self.y0.clone();
@@ -208,15 +249,8 @@ struct Driven<'r, 'a> {
 }
 
 impl<'r, 'a> Driven<'r, 'a> {
-    fn new(replay: &'r ClubReplay<'a>, loads: GripLoads) -> Self {
+    fn new(replay: &'r ClubReplay<'a>, keep: Vec<bool>) -> Self {
         let info = replay.system.info();
-        let keep = (0..replay.load_inputs.len())
-            .map(|j| match loads {
-                GripLoads::Recorded => true,
-                GripLoads::RadialRemoved => j != replay.radial,
-                GripLoads::RadialOnly => j == replay.radial,
-            })
-            .collect();
         let mut x = vec![0.0; info.n_inputs()];
         let c0 = info.constants_offset();
         x[c0..c0 + replay.constants.len()].copy_from_slice(&replay.constants);

@@ -77,14 +77,9 @@ const COM_TOE: (&str, [f64; 3]) = ("L13", [-2.26, 0.69, 3.60]);
 const COM_LEAD: (&str, [f64; 3]) = ("L14", [6.25, 3.97, 1.21]);
 const COM_CONDITIONS: [(&str, f64); 3] = [("normal", 1.0), ("in-line", 0.0), ("reversed", -1.0)];
 
-/// §3.2.3: the club alone under Golfer-Medium/Club-Regular's grip loads, all
-/// of them, without the radial force and with it alone; the thesis's lead and
-/// toe at impact (cm) for each.
-const GRIP_LOADS: [(GripLoads, &str, f64, f64); 3] = [
-    (GripLoads::Recorded, "all (the swing again)", 6.25, -2.26),
-    (GripLoads::RadialRemoved, "radial force removed", 4.72, -1.02),
-    (GripLoads::RadialOnly, "radial force alone", 1.22, -1.33),
-];
+/// §3.2.3: the thesis's lead and toe at impact (cm) with all grip loads,
+/// without the radial force and with it alone.
+const THESIS_GRIP_LOADS: [(f64, f64); 3] = [(6.25, -2.26), (4.72, -1.02), (1.22, -1.33)];
 /// How the swing whose loads are replayed is recorded: DOPRI5, whose steps
 /// the shaft dampers keep to tens of microseconds, so that the loads
 /// interpolated between them drive the club as in the swing.
@@ -403,50 +398,70 @@ fn radial_force(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Repo
         spec.model, spec.radial
     )
     .unwrap();
+    let radial = replay.radial();
+    let at_impact = |loads: GripLoads<'_>, label: &str| -> Result<Vec<ReplayRow>, Reported> {
+        replay.run(loads, REPLAY_RTOL, REPLAY_ATOL).map_err(|e| err(format!("the club replay ({label}) failed: {e}")))
+    };
+    let cells = |r: &ReplayRow| (100.0 * r.outputs[lead], 100.0 * r.outputs[toe], r.outputs[speed]);
     writeln!(report, "| grip loads | lead at impact (cm) | toe-up (+) / toe-down (-) at impact (cm) | clubhead speed at impact (m/s) |").unwrap();
     writeln!(report, "| --- | --- | --- | --- |").unwrap();
     let mut csv = String::from("loads,t_s,lead_cm,toe_down_cm,clubhead_speed\n");
     let (mut leads, mut toes) = (Vec::new(), Vec::new());
-    for (loads, label, thesis_lead, thesis_toe) in GRIP_LOADS {
-        let rows = replay.run(loads, REPLAY_RTOL, REPLAY_ATOL).map_err(|e| err(format!("the club replay ({label}) failed: {e}")))?;
+    let conditions = [
+        (GripLoads::Recorded, "all (the swing again)".to_string()),
+        (GripLoads::Without(radial), "radial force removed".to_string()),
+        (GripLoads::Only(radial), "radial force alone".to_string()),
+    ];
+    for ((loads, label), (thesis_lead, thesis_toe)) in conditions.into_iter().zip(THESIS_GRIP_LOADS) {
+        let rows = at_impact(loads, &label)?;
         let last = rows.last().expect("a replay records its start and end");
+        let (l, t, v) = cells(last);
+        writeln!(report, "| {label} | {l:.2} ({thesis_lead:.2}) | {t:.2} ({thesis_toe:.2}) | {v:.2} |").unwrap();
         // The replay takes tens of thousands of steps; a sample every
         // REPLAY_SAMPLE seconds (and the impact) draws the same curves.
         let mut next = f64::NEG_INFINITY;
-        let rows: Vec<&ReplayRow> = rows
+        let sampled: Vec<&ReplayRow> = rows
             .iter()
-            .filter(|r| {
-                let keep = r.t >= next || std::ptr::eq(*r, last);
+            .enumerate()
+            .filter(|&(i, r)| {
+                let keep = r.t >= next || i + 1 == rows.len();
                 if keep {
                     next = r.t + REPLAY_SAMPLE;
                 }
                 keep
             })
+            .map(|(_, r)| r)
             .collect();
-        writeln!(
-            report,
-            "| {label} | {:.2} ({thesis_lead:.2}) | {:.2} ({thesis_toe:.2}) | {:.2} |",
-            100.0 * last.outputs[lead],
-            100.0 * last.outputs[toe],
-            last.outputs[speed]
-        )
-        .unwrap();
-        for r in &rows {
-            writeln!(csv, "{label},{},{},{},{}", r.t, 100.0 * r.outputs[lead], 100.0 * r.outputs[toe], r.outputs[speed]).unwrap();
+        for r in &sampled {
+            let (l, t, v) = cells(r);
+            writeln!(csv, "{label},{},{l},{t},{v}", r.t).unwrap();
         }
-        leads.push((label.to_string(), rows.iter().map(|r| (r.t, 100.0 * r.outputs[lead])).collect()));
-        toes.push((label.to_string(), rows.iter().map(|r| (r.t, 100.0 * r.outputs[toe])).collect()));
+        leads.push((label.clone(), sampled.iter().map(|r| (r.t, cells(r).0)).collect()));
+        toes.push((label, sampled.iter().map(|r| (r.t, cells(r).1)).collect()));
+    }
+    // Ours: every load in turn, to see which one bends the shaft.
+    writeln!(report, "\nEvery grip load in turn (ours), at impact:\n").unwrap();
+    writeln!(report, "| load | lead without it (cm) | lead with it alone (cm) | toe without it (cm) | toe with it alone (cm) |").unwrap();
+    writeln!(report, "| --- | --- | --- | --- | --- |").unwrap();
+    let mut decomposition = String::from("load,lead_without_cm,lead_alone_cm,toe_without_cm,toe_alone_cm\n");
+    for name in replay.loads() {
+        let without = cells(at_impact(GripLoads::Without(name), name)?.last().expect("recorded"));
+        let alone = cells(at_impact(GripLoads::Only(name), name)?.last().expect("recorded"));
+        let from = spec.loads.get(name).map_or(String::new(), |f| format!(" (`{f}`)"));
+        writeln!(report, "| `{name}`{from} | {:.2} | {:.2} | {:.2} | {:.2} |", without.0, alone.0, without.1, alone.1).unwrap();
+        writeln!(decomposition, "{name},{},{},{},{}", without.0, alone.0, without.1, alone.1).unwrap();
     }
     let swing_lead = 100.0 * sim.rows.last().expect("recorded").outputs[p.setup.system.info().output(&metrics.lead).expect("measured")];
     writeln!(
         report,
-        "\nThe swing itself: lead {swing_lead:.4} cm at impact ({} recorded steps, DOPRI5). CSV: `radial_force.csv`; plots `radial_force_lead.png`, \
-        `radial_force_toe.png` (and `.svg`).\n",
+        "\nThe swing itself: lead {swing_lead:.4} cm at impact ({} recorded steps, DOPRI5). CSV: `radial_force.csv`, `grip_loads.csv`; plots \
+        `radial_force_lead.png`, `radial_force_toe.png` (and `.svg`).\n",
         sim.rows.len()
     )
     .unwrap();
     write_line_plot(out, "radial_force_lead", "Lead (+) / lag (-) under the grip loads", "t (s)", "cm", leads).map_err(err)?;
     write_line_plot(out, "radial_force_toe", "Toe-up (+) / toe-down (-) under the grip loads", "t (s)", "cm", toes).map_err(err)?;
+    write(out, "grip_loads.csv", &decomposition)?;
     write(out, "radial_force.csv", &csv)
 }
 

@@ -273,7 +273,7 @@ fn reproduce_quick_reports_the_shipped_swings_beside_the_thesis() {
     }
     // The thesis's value stands beside ours.
     assert!(report.contains("(44.98)"), "{report}");
-    for f in ["table_3_1_2_1.csv", "table_3_2_1_1.csv", "stiffness_sweep.csv", "com_position.csv", "radial_force.csv", "ball_reach.csv", "controls.json"]
+    for f in ["table_3_1_2_1.csv", "table_3_2_1_1.csv", "stiffness_sweep.csv", "com_position.csv", "radial_force.csv", "grip_loads.csv", "ball_reach.csv", "controls.json"]
         .into_iter()
         .map(String::from)
         .chain(["stiffness_sweep_slow", "stiffness_sweep_medium", "stiffness_sweep_fast", "com_L13", "com_L14", "radial_force_lead", "radial_force_toe"].iter().flat_map(|p| [format!("{p}.png"), format!("{p}.svg")]))
