@@ -164,14 +164,16 @@ impl<'a> ClubReplay<'a> {
             return Err(ReplayError::RadialNotALoad { name: spec.radial.clone() });
         }
         let states: Vec<&String> = info.coordinates.iter().chain(&info.speeds).collect();
-        let mut y0 = vec![f64::NAN; states.len()];
+        let mut start = vec![None; states.len()];
         for (state, from) in &spec.initial {
             let k = states.iter().position(|n| *n == state).ok_or_else(|| club_name("coordinate or speed", state))?;
-            y0[k] = source(from)?.read(&rows[0]);
+            start[k] = Some(source(from)?.read(&rows[0]));
         }
-        if let Some(k) = y0.iter().position(|v| v.is_nan()) {
-            return Err(ReplayError::UnstartedState { name: states[k].clone() });
-        }
+        let y0 = start
+            .iter()
+            .zip(&states)
+            .map(|(v, name)| v.ok_or_else(|| ReplayError::UnstartedState { name: name.to_string() }))
+            .collect::<Result<Vec<f64>, _>>()?;
         let times = rows.iter().map(|r| r.t).collect();
         let loads = rows.iter().flat_map(|r| sources.iter().map(|s| s.read(r))).collect();
         let load_names = spec.loads.keys().cloned().collect();
@@ -202,15 +204,12 @@ impl<'a> ClubReplay<'a> {
         let index = |name: &str| {
             self.load_names.iter().position(|n| n == name).ok_or_else(|| ReplayError::UnknownLoad { name: name.to_string(), loads: self.load_names.join(", ") })
         };
+        let n = self.load_names.len();
         let keep: Vec<bool> = match loads {
-            GripLoads::Recorded => vec![true; self.load_names.len()],
-            GripLoads::Without(name) => {
-                let j = index(name)?;
-                (0..self.load_names.len()).map(|k| k != j).collect()
-            }
-            GripLoads::Only(name) => {
-                let j = index(name)?;
-                (0..self.load_names.len()).map(|k| k == j).collect()
+            GripLoads::Recorded => vec![true; n],
+            GripLoads::Without(name) | GripLoads::Only(name) => {
+                let (j, only) = (index(name)?, matches!(loads, GripLoads::Only(_)));
+                (0..n).map(|k| (k == j) == only).collect()
             }
         };
         let mut driven = Driven::new(self, keep);
