@@ -290,14 +290,23 @@ impl Scenario {
         Self::with_sets(info, [&self.club(club)?.parameters])
     }
 
+    /// The parameter set of `info` that the club names (e.g. `club.regular`).
+    pub fn club_parameter_set<'i>(&self, info: &'i gsim_system::ModelInfo, club: &str) -> Result<&'i gsim_system::ParameterSetInfo, ScenarioError> {
+        Self::parameter_set(info, &self.club(club)?.parameters)
+    }
+
+    fn parameter_set<'i>(info: &'i gsim_system::ModelInfo, name: &str) -> Result<&'i gsim_system::ParameterSetInfo, ScenarioError> {
+        info.parameter_sets.iter().find(|p| p.name == name).ok_or_else(|| ScenarioError::Unknown {
+            model: info.name.clone(),
+            what: "parameter set",
+            name: name.to_string(),
+        })
+    }
+
     fn with_sets<'n>(info: &gsim_system::ModelInfo, sets: impl IntoIterator<Item = &'n String>) -> Result<Vec<f64>, ScenarioError> {
         let mut constants = info.constant_defaults.clone();
         for set in sets {
-            let p = info.parameter_sets.iter().find(|p| &p.name == set).ok_or_else(|| ScenarioError::Unknown {
-                model: info.name.clone(),
-                what: "parameter set",
-                name: set.clone(),
-            })?;
+            let p = Self::parameter_set(info, set)?;
             for &(c, v) in &p.values {
                 constants[c] = v;
             }

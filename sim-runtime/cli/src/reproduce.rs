@@ -277,8 +277,7 @@ fn stiffness_sweep(report: &mut String, out: &Path, swings: &Swings) -> Result<(
         let p = swings.get(g, REGULAR);
         let s = &p.setup;
         let info = s.system.info();
-        let club = s.scenario.clubs.get(REGULAR).ok_or_else(|| err("the scenario has no club `regular`"))?;
-        let set = info.parameter_sets.iter().find(|p| p.name == club.parameters).ok_or_else(|| err(format!("no parameter set `{}`", club.parameters)))?;
+        let set = s.scenario.club_parameter_set(info, REGULAR).map_err(err)?;
         let mut speed = Vec::new();
         let mut objective = Vec::new();
         for pct in STIFFNESS_PERCENT {
@@ -407,13 +406,25 @@ fn radial_force(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Repo
     writeln!(report, "| --- | --- | --- | --- |").unwrap();
     let mut csv = String::from("loads,t_s,lead_cm,toe_down_cm,clubhead_speed\n");
     let (mut leads, mut toes) = (Vec::new(), Vec::new());
-    let conditions = [
-        (GripLoads::Recorded, "all (the swing again)".to_string()),
-        (GripLoads::Without(radial), "radial force removed".to_string()),
-        (GripLoads::Only(radial), "radial force alone".to_string()),
-    ];
-    for ((loads, label), (thesis_lead, thesis_toe)) in conditions.into_iter().zip(THESIS_GRIP_LOADS) {
-        let rows = at_impact(loads, &label)?;
+    // Every load in turn (ours, to see which one bends the shaft); the
+    // radial force's two runs are also the thesis's conditions, so they
+    // keep their whole series.
+    let mut decomposition = String::from("load,lead_without_cm,lead_alone_cm,toe_without_cm,toe_alone_cm\n");
+    let mut per_load = String::new();
+    let mut radial_runs = Vec::new();
+    for name in replay.loads() {
+        let (without, alone) = (at_impact(GripLoads::Without(name), name)?, at_impact(GripLoads::Only(name), name)?);
+        let (w, a) = (cells(without.last().expect("recorded")), cells(alone.last().expect("recorded")));
+        let from = spec.loads.get(name).map_or(String::new(), |f| format!(" (`{f}`)"));
+        writeln!(per_load, "| `{name}`{from} | {:.2} | {:.2} | {:.2} | {:.2} |", w.0, a.0, w.1, a.1).unwrap();
+        writeln!(decomposition, "{name},{},{},{},{}", w.0, a.0, w.1, a.1).unwrap();
+        if name == radial {
+            radial_runs = vec![without, alone];
+        }
+    }
+    let conditions = ["all (the swing again)", "radial force removed", "radial force alone"];
+    let runs = std::iter::once(at_impact(GripLoads::Recorded, conditions[0])?).chain(radial_runs);
+    for ((rows, label), (thesis_lead, thesis_toe)) in runs.zip(conditions).zip(THESIS_GRIP_LOADS) {
         let last = rows.last().expect("a replay records its start and end");
         let (l, t, v) = cells(last);
         writeln!(report, "| {label} | {l:.2} ({thesis_lead:.2}) | {t:.2} ({thesis_toe:.2}) | {v:.2} |").unwrap();
@@ -436,21 +447,13 @@ fn radial_force(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Repo
             let (l, t, v) = cells(r);
             writeln!(csv, "{label},{},{l},{t},{v}", r.t).unwrap();
         }
-        leads.push((label.clone(), sampled.iter().map(|r| (r.t, cells(r).0)).collect()));
-        toes.push((label, sampled.iter().map(|r| (r.t, cells(r).1)).collect()));
+        leads.push((label.to_string(), sampled.iter().map(|r| (r.t, cells(r).0)).collect()));
+        toes.push((label.to_string(), sampled.iter().map(|r| (r.t, cells(r).1)).collect()));
     }
-    // Ours: every load in turn, to see which one bends the shaft.
     writeln!(report, "\nEvery grip load in turn (ours), at impact:\n").unwrap();
     writeln!(report, "| load | lead without it (cm) | lead with it alone (cm) | toe without it (cm) | toe with it alone (cm) |").unwrap();
     writeln!(report, "| --- | --- | --- | --- | --- |").unwrap();
-    let mut decomposition = String::from("load,lead_without_cm,lead_alone_cm,toe_without_cm,toe_alone_cm\n");
-    for name in replay.loads() {
-        let without = cells(at_impact(GripLoads::Without(name), name)?.last().expect("recorded"));
-        let alone = cells(at_impact(GripLoads::Only(name), name)?.last().expect("recorded"));
-        let from = spec.loads.get(name).map_or(String::new(), |f| format!(" (`{f}`)"));
-        writeln!(report, "| `{name}`{from} | {:.2} | {:.2} | {:.2} | {:.2} |", without.0, alone.0, without.1, alone.1).unwrap();
-        writeln!(decomposition, "{name},{},{},{},{}", without.0, alone.0, without.1, alone.1).unwrap();
-    }
+    report.push_str(&per_load);
     let swing_lead = 100.0 * sim.rows.last().expect("recorded").outputs[p.setup.system.info().output(&metrics.lead).expect("measured")];
     writeln!(
         report,
