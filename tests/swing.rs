@@ -243,3 +243,47 @@ fn the_rigid_club_stays_rigid_when_the_arm_rotation_frees_the_golfers_joints() {
         }
     }
 }
+
+#[test]
+fn timing_penalties_score_the_order_of_onsets_and_a_generator_on_at_impact() {
+    use sim_runtime::scenario::{Penalty, PenaltyKind, ScenarioError};
+    let mut g = golfer6("medium", "regular");
+    let timing = |name: &str, terms: &[(&str, f64)], high: f64| Penalty {
+        name: name.to_string(),
+        kind: PenaltyKind::Timing { combination: terms.iter().map(|&(t, k)| (t.to_string(), k)).collect() },
+        weight: 1000.0,
+        low: f64::NEG_INFINITY,
+        high,
+    };
+    g.scenario.penalties = vec![
+        timing("wrist_before_arm_rotation", &[("WRIST.onset", 1.0), ("ARMROT.onset", -1.0)], 0.0),
+        timing("wrist_off_at_impact", &[("WRIST.stop", 1.0), ("impact", -1.0)], 0.0),
+        timing("wrist_on_for_a_while", &[("WRIST.duration", 1.0)], f64::INFINITY),
+    ];
+    // TORSO, SHOULDER, WRIST (onset 0.2, stop 0.5), ARMROT onset 0.1: the
+    // arm rotation starts 0.1 s before the wrist, which is on at impact.
+    let controls = [0.0, 0.5, 0.03, 0.5, 0.2, 0.3, 0.1];
+    let objective = Objective::new(g.swing(), &g.scenario).unwrap();
+    let e = objective.evaluate(&controls, &SwingOptions::default()).unwrap();
+    let impact = e.result.impact.as_ref().expect("impact").t;
+    assert!(impact < 0.5, "impact at {impact} s");
+    assert!((e.parts[0] - 1000.0 * 0.1).abs() < 1e-9, "order: {}", e.parts[0]);
+    assert!((e.parts[1] - 1000.0 * (0.5 - impact)).abs() < 1e-9, "on at impact: {}", e.parts[1]);
+    assert_eq!(e.parts[2], 0.0);
+    assert!((e.penalty - e.parts.iter().sum::<f64>()).abs() < 1e-12);
+    // Without impact a term in `impact` scores nothing (no_impact does).
+    let late = [1.0, 0.1, 1.0, 0.1, 1.0, 0.1, 1.0];
+    let e = objective.evaluate(&late, &SwingOptions::default()).unwrap();
+    assert!(e.result.impact.is_none());
+    assert_eq!(e.parts[1], 0.0);
+    // A term the model does not have is an error that names it; so is the
+    // stop of a generator without a duration.
+    for bad in ["WRIST.offset", "ARMROT.stop"] {
+        g.scenario.penalties = vec![timing("bad", &[(bad, 1.0)], 0.0)];
+        match Objective::new(g.swing(), &g.scenario) {
+            Err(ScenarioError::Unknown { name, .. }) => assert_eq!(name, bad),
+            Err(e) => panic!("{bad}: {e}"),
+            Ok(_) => panic!("{bad} accepted"),
+        }
+    }
+}

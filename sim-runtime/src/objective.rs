@@ -4,12 +4,14 @@
 //! Each penalty is `weight · violation`, the violation being how far a value
 //! lies outside its allowed band `[low, high]`: an output at impact, or the
 //! worst excursion over the swing of a combination of coordinates (the arm's
-//! angle relative to the torso, for "the arm passing through the torso"). No
-//! impact before `t_max` scores its weight and a clubhead speed of zero. A
-//! swing that fails to integrate scores as the worst (`None`).
+//! angle relative to the torso, for "the arm passing through the torso"), or
+//! a combination of control times and the impact time (which generator
+//! starts first, whether one is still on at impact). No impact before
+//! `t_max` scores its weight and a clubhead speed of zero. A swing that fails
+//! to integrate scores as the worst (`None`).
 
 use crate::muscle::Window;
-use crate::scenario::{Penalty, PenaltyKind, Scenario, ScenarioError};
+use crate::scenario::{control_names, Penalty, PenaltyKind, Scenario, ScenarioError};
 use crate::swing::{SimError, Swing, SwingOptions, SwingResult};
 
 /// One evaluated swing.
@@ -30,7 +32,17 @@ pub struct Evaluation {
 enum Resolved {
     Impact(usize),
     Range(usize),
+    Timing(Vec<(Time, f64)>),
     NoImpact,
+}
+
+/// A term of a timing penalty.
+enum Time {
+    /// A control, by index in the full vector.
+    Control(usize),
+    /// An actuator's stop (its window's end), by actuator index.
+    Stop(usize),
+    Impact,
 }
 
 /// A swing with its penalties resolved against the model.
@@ -60,6 +72,23 @@ impl<'a> Objective<'a> {
                     swing.watch(comb);
                     Resolved::Range(swing_ranges(&swing) - 1)
                 }
+                PenaltyKind::Timing { combination } => {
+                    let controls = control_names(&info);
+                    let mut terms = Vec::new();
+                    for (term, k) in combination {
+                        let t = if term == "impact" {
+                            Time::Impact
+                        } else if let Some(i) = controls.iter().position(|c| c == term) {
+                            Time::Control(i)
+                        } else if let Some(a) = term.strip_suffix(".stop").and_then(|a| info.actuators.iter().position(|x| x.name == a && x.has_duration)) {
+                            Time::Stop(a)
+                        } else {
+                            return Err(unknown("control, actuator stop or `impact`", term));
+                        };
+                        terms.push((t, *k));
+                    }
+                    Resolved::Timing(terms)
+                }
                 PenaltyKind::NoImpact => Resolved::NoImpact,
             };
             penalties.push((p.clone(), r));
@@ -81,6 +110,7 @@ impl<'a> Objective<'a> {
     /// Simulates and scores one control vector.
     pub fn evaluate(&self, controls: &[f64], options: &SwingOptions) -> Result<Evaluation, SimError> {
         let result = self.swing.run(controls, options)?;
+        let windows = self.swing.windows(controls)?;
         let speed = result.impact.as_ref().map_or(0.0, |i| i.kinematic[self.speed]);
         let band = |p: &Penalty, lo: f64, hi: f64| (p.low - lo).max(0.0) + (hi - p.high).max(0.0);
         let parts: Vec<f64> = self
@@ -89,6 +119,20 @@ impl<'a> Objective<'a> {
             .map(|(p, r)| match r {
                 Resolved::Impact(k) => result.impact.as_ref().map_or(0.0, |i| p.weight * band(p, i.kinematic[*k], i.kinematic[*k])),
                 Resolved::Range(k) => p.weight * band(p, result.ranges[*k].0, result.ranges[*k].1),
+                Resolved::Timing(terms) => {
+                    let mut v = 0.0;
+                    for (t, k) in terms {
+                        v += k * match *t {
+                            Time::Control(i) => controls[i],
+                            Time::Stop(a) => windows[a].stop,
+                            Time::Impact => match &result.impact {
+                                Some(i) => i.t,
+                                None => return 0.0,
+                            },
+                        };
+                    }
+                    p.weight * band(p, v, v)
+                }
                 Resolved::NoImpact => {
                     if result.impact.is_none() {
                         p.weight

@@ -128,6 +128,16 @@ pub enum PenaltyKind {
         /// `(coordinate, coefficient)`.
         combination: Vec<(String, f64)>,
     },
+    /// A combination of control times and the impact time, `Σ cᵢ tᵢ` (s):
+    /// each term is a control (`WRIST.onset`, `WRIST.duration`), an
+    /// actuator's stop (`WRIST.stop`, onset plus duration) or `impact`. Says
+    /// in what order generators start or whether one is still on at impact;
+    /// a combination with `impact` scores nothing in a swing without impact
+    /// (`no_impact` scores that).
+    Timing {
+        /// `(term, coefficient)`.
+        combination: Vec<(String, f64)>,
+    },
     /// No impact before `t_max`.
     NoImpact,
 }
