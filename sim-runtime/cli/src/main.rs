@@ -111,6 +111,9 @@ enum Command {
         /// Folder of the report.
         #[arg(long)]
         out: PathBuf,
+        /// A scenario file in place of models/golfer6.swing.json: its models bundled, its golfers and clubs named as the reference's.
+        #[arg(long, value_name = "FILE")]
+        scenario: Option<PathBuf>,
         #[command(flatten)]
         search: Search,
     },
@@ -181,9 +184,10 @@ fn main() -> ExitCode {
             start: start.as_deref(),
             json,
         }),
-        Command::Reproduce { quick, out, search } => reproduce::run(&reproduce::Request {
+        Command::Reproduce { quick, out, scenario, search } => reproduce::run(&reproduce::Request {
             quick,
             out: &out,
+            scenario: scenario.as_deref(),
             method: search.method,
             seed: search.seed,
             budget: search.budget,

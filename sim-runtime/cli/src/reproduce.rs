@@ -102,6 +102,8 @@ const REACHED: f64 = 1e-3;
 pub(crate) struct Request<'a> {
     pub(crate) quick: bool,
     pub(crate) out: &'a Path,
+    /// The scenario file; `None`: the bundled reference scenario.
+    pub(crate) scenario: Option<&'a Path>,
     pub(crate) method: SearchMethod,
     pub(crate) seed: u64,
     pub(crate) budget: Option<u64>,
@@ -145,7 +147,7 @@ pub(crate) fn run(r: &Request<'_>) -> Result<(), Reported> {
     let mut pairings = Vec::new();
     for golfer in GOLFERS {
         for club in CLUBS.iter().chain([&RIGID]) {
-            let s = setup(Pick { scenario: None, golfer: Some(golfer), club: Some(club) })?;
+            let s = setup(Pick { scenario: r.scenario, golfer: Some(golfer), club: Some(club) })?;
             let controls = if r.quick {
                 controls(&s, None)?
             } else {
@@ -160,14 +162,20 @@ pub(crate) fn run(r: &Request<'_>) -> Result<(), Reported> {
 
     let mut report = String::new();
     writeln!(report, "# The thesis's chapter 3, reproduced\n").unwrap();
+    let scenario_file = r.scenario.map_or_else(|| "models/golfer6.swing.json".to_string(), |p| p.display().to_string());
     let how = if r.quick {
-        "the shipped controls of `models/golfer6.swing.json` (`gsim reproduce --quick`)".to_string()
+        format!("the shipped controls of `{scenario_file}` (`gsim reproduce --quick`)")
     } else {
         let budget = r.budget.map_or_else(String::new, |b| format!(" --budget {b}"));
         format!("controls optimised here for every golfer and club (`gsim reproduce --method {} --seed {}{budget}`)", r.method.name(), r.seed)
     };
-    writeln!(report, "Model `golfer6.gmodel`, scenario `golfer6.swing.json`; {how}. Every number is ours, with the thesis's in brackets. \
-        Each section has its CSV beside this file.\n").unwrap();
+    writeln!(
+        report,
+        "Model `{}`, scenario `{scenario_file}`; {how}. Every number is ours, with the thesis's in brackets. \
+        Each section has its CSV beside this file.\n",
+        swings.0[0].setup.scenario.model
+    )
+    .unwrap();
     let fixed: Vec<String> = swings.0[0].setup.scenario.fixed.iter().map(|(k, v)| format!("{k} = {v} s")).collect();
     if !fixed.is_empty() {
         writeln!(report, "Fixed controls (§3.1.1): {}; the others are searched.\n", fixed.join(", ")).unwrap();

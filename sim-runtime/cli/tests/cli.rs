@@ -338,6 +338,39 @@ fn reproduce_quick_reports_the_shipped_swings_beside_the_thesis() {
 }
 
 #[test]
+fn reproduce_reports_the_swings_of_the_scenario_it_is_given() {
+    // The reference scenario with other controls for medium/regular (the
+    // pulse-wrist swing of the README) and §3.1.1's timing penalties.
+    let mut scenario = json(&std::fs::read_to_string(models().join("golfer6.swing.json")).unwrap());
+    scenario["controls"]["medium/regular"] = serde_json::json!({
+        "TORSO.onset": 0.0, "TORSO.duration": 0.5, "SHOULDER.onset": 0.0, "SHOULDER.duration": 0.5,
+        "WRIST.onset": 0.0557, "WRIST.duration": 0.0078, "ARMROT.onset": 0.1597
+    });
+    scenario["penalties"].as_array_mut().unwrap().push(serde_json::json!({
+        "name": "wrist_off_at_impact", "weight": 1000.0, "high": 0.0,
+        "kind": { "on": "timing", "combination": [["WRIST.stop", 1.0], ["impact", -1.0]] }
+    }));
+    let file = scratch("pulse.json", &scenario.to_string());
+    let dir = scratch_dir("reproduce-scenario");
+    let (code, _, err) = gsim(&["reproduce", "--quick", "--scenario", &file, "--out", &dir.display().to_string()]);
+    assert_eq!(code, 0, "{err}");
+    let report = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
+    assert!(report.contains(&format!("scenario `{file}`")), "{report}");
+    let (code, swing, err) = gsim(&["swing", "--scenario", &file, "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let swing = json(&swing);
+    let (_, shipped, _) = gsim(&["swing", "--json"]);
+    let speed = swing["clubhead_speed"].as_f64().unwrap();
+    assert!((speed - json(&shipped)["clubhead_speed"].as_f64().unwrap()).abs() > 0.5, "the same swing as the shipped one");
+    let table = std::fs::read_to_string(dir.join("table_3_1_2_1.csv")).unwrap();
+    assert_eq!(csv_value(&table, "clubhead_speed,medium,regular"), speed);
+    assert_eq!(csv_value(&table, "toe_down_cm,medium,regular"), swing["toe_down_cm"].as_f64().unwrap());
+    // The timing penalty is scored and reported like the others.
+    let parts = swing["penalties"].as_object().unwrap();
+    assert_eq!(parts["wrist_off_at_impact"], 0.0, "{parts:?}");
+}
+
+#[test]
 fn reproduce_optimises_every_swing_without_quick() {
     // A tiny budget: this checks the path, not the optima.
     let dir = scratch_dir("reproduce-optimised");
