@@ -1,5 +1,5 @@
 //! The symbolic equations against the independent numeric derivation of
-//! `oracle.rs`, at random states, for every variant of the reference model.
+//! `oracle/mod.rs`, at random states, for every variant of the reference model.
 
 mod oracle;
 
