@@ -169,29 +169,28 @@ impl sim_runtime::integrate::OdeSystem for Ode<'_> {
     }
 }
 
-/// The compiled reference model with the scenario's constants for one golfer
-/// and club.
+/// The reference model (compiled, bundled) with the scenario's constants
+/// for one golfer and club.
 pub struct Golfer6 {
     /// `models/golfer6.swing.json`.
-    pub scenario: sim_runtime::scenario::Scenario,
-    /// The compiled model the club is simulated with.
-    pub system: &'static dyn gsim_system::System,
+    pub scenario: gsim_golf::scenario::Scenario,
+    /// The model the club is simulated with.
+    pub system: std::sync::Arc<dyn gsim_system::System>,
     /// Constants of the golfer and club.
     pub constants: Vec<f64>,
 }
 
 impl Golfer6 {
-    /// A swing of this golfer and club.
-    pub fn swing(&self) -> sim_runtime::swing::Swing<'_> {
-        sim_runtime::swing::Swing::new(self.system, &self.scenario, self.constants.clone()).expect("the scenario fits the model")
+    /// A swing of this golfer and club, under the scenario's rules.
+    pub fn swing(&self) -> sim_runtime::drive::Drive<'_> {
+        sim_runtime::drive::Drive::new(&*self.system, &self.scenario.rules(), self.constants.clone()).expect("the scenario fits the model")
     }
 }
 
 /// The reference scenario for `golfer` and `club`.
 pub fn golfer6(golfer: &str, club: &str) -> Golfer6 {
-    let scenario: sim_runtime::scenario::Scenario = serde_json::from_str(models::GOLFER6_SWING).expect("valid scenario");
-    let file = scenario.model_file(club).expect("known club").to_string();
-    let system = models::find(Path::new(&file)).expect("bundled").system;
-    let constants = scenario.constants(system.info(), golfer, club).expect("known golfer and club");
-    Golfer6 { scenario, system, constants }
+    let study = gsim_golf::Study::reference(&gsim_load::LoadOptions::default()).expect("the reference scenario");
+    let setup = study.setup(Some(golfer), Some(club)).expect("known golfer and club");
+    assert_eq!(setup.model.backend, gsim_load::Backend::Bundled, "the reference model runs compiled");
+    Golfer6 { scenario: study.scenario().clone(), system: setup.model.system.clone(), constants: setup.constants }
 }

@@ -3,10 +3,10 @@
 //! it bends less into lead.
 
 use gsim_tests::golfer6;
-use sim_runtime::metrics::{Row, rows};
-use sim_runtime::replay::{ClubReplay, GripLoads, ReplayError, ReplayRow};
-use sim_runtime::scenario::control_vector;
-use sim_runtime::swing::{Method, SwingOptions};
+use sim_runtime::record::{Row, rows};
+use gsim_golf::replay::{ClubReplay, GripLoads, ReplayError, ReplayRow};
+use sim_runtime::controls::control_vector;
+use sim_runtime::drive::{Method, DriveOptions};
 use std::path::Path;
 
 /// The shipped Golfer-Medium/Club-Regular swing, recorded densely (DOPRI5's
@@ -16,7 +16,7 @@ fn recorded() -> (gsim_tests::Golfer6, Vec<Row>) {
     let controls = control_vector(g.system.info(), g.scenario.shipped_controls("medium", "regular").unwrap()).unwrap();
     let swing = g.swing();
     let method = Method::DormandPrince { rtol: 1e-9, atol: 1e-11 };
-    let r = swing.run(&controls, &SwingOptions { method, record: true }).expect("the swing integrates");
+    let r = swing.run(&controls, &DriveOptions { method, record: true }).expect("the swing integrates");
     let windows = swing.windows(&controls).unwrap();
     let rows = rows(&swing, &windows, &r);
     (g, rows)
@@ -83,7 +83,7 @@ fn the_radial_force_pulls_the_head_into_lead_and_toe_down() {
 fn a_spec_that_does_not_fit_the_models_is_an_error() {
     let (g, swing_rows) = recorded();
     let good = g.scenario.club_replay.clone().unwrap();
-    let make = |spec: &sim_runtime::scenario::ClubReplaySpec, rows: &[Row]| {
+    let make = |spec: &gsim_golf::scenario::ClubReplaySpec, rows: &[Row]| {
         ClubReplay::new(club_system(), club_constants(), spec, g.system.info(), rows).err()
     };
     let mut spec = good.clone();

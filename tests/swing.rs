@@ -3,9 +3,10 @@
 //! interpreted equations, the switching rule and the shipped controls.
 
 use gsim_tests::{Golfer6, golfer6};
-use sim_runtime::metrics::{SwingMetrics, measure, rows};
-use sim_runtime::objective::Objective;
-use sim_runtime::swing::{Method, SimError, Swing, SwingOptions, SwingResult};
+use gsim_golf::metrics::{SwingMetrics, measure};
+use sim_runtime::record::rows;
+use gsim_golf::objective::Objective;
+use sim_runtime::drive::{Drive, DriveError, DriveOptions, DriveResult, Method};
 
 /// Controls (TORSO onset/duration, SHOULDER onset/duration, WRIST
 /// onset/duration, ARMROT onset) that reach impact with every integrator;
@@ -18,18 +19,18 @@ const DEFAULT_RTOL: f64 = match Method::DEFAULT {
     _ => panic!("the default is the Rosenbrock method"),
 };
 
-fn run(g: &Golfer6, method: Method) -> SwingResult {
+fn run(g: &Golfer6, method: Method) -> DriveResult {
     let swing = g.swing();
-    swing.run(&CONTROLS, &SwingOptions { method, record: false }).expect("the swing integrates")
+    swing.run(&CONTROLS, &DriveOptions { method, record: false }).expect("the swing integrates")
 }
 
-fn speed(g: &Golfer6, r: &SwingResult) -> f64 {
+fn speed(g: &Golfer6, r: &DriveResult) -> f64 {
     let k = g.system.info().kinematic_output("HEADSPEED").expect("HEADSPEED");
-    r.impact.as_ref().expect("impact").kinematic[k]
+    r.stop.as_ref().expect("impact").kinematic[k]
 }
 
-fn metrics(swing: &Swing<'_>, g: &Golfer6, controls: &[f64]) -> SwingMetrics {
-    let r = swing.run(controls, &SwingOptions { method: Method::DEFAULT, record: true }).expect("the swing integrates");
+fn metrics(swing: &Drive<'_>, g: &Golfer6, controls: &[f64]) -> SwingMetrics {
+    let r = swing.run(controls, &DriveOptions { method: Method::DEFAULT, record: true }).expect("the swing integrates");
     let windows = swing.windows(controls).expect("valid controls");
     measure(swing, &g.scenario, &r, &rows(swing, &windows, &r)).expect("impact")
 }
@@ -43,7 +44,7 @@ fn default_method_gives_the_clubhead_speed_of_a_tight_reference() {
     // Global error of a tolerance-controlled method: a small multiple of
     // the relative tolerance asked (1e-4); measured 1.1e-4 on this swing.
     assert!((v - v_ref).abs() < 2.0 * DEFAULT_RTOL * v_ref, "default {v} vs reference {v_ref} m/s");
-    let (t_ref, t) = (reference.impact.unwrap().t, default.impact.unwrap().t);
+    let (t_ref, t) = (reference.stop.unwrap().t, default.stop.unwrap().t);
     assert!((t - t_ref).abs() < 1e-5, "impact at {t} vs {t_ref} s");
     assert!(default.rhs_evals * 20 < reference.rhs_evals, "the stiff method takes far fewer evaluations");
 }
@@ -58,7 +59,7 @@ fn a_torque_that_stops_mid_swing_does_not_spoil_the_step_after_it() {
     let g = golfer6("medium", "rigid");
     let controls = [0.0, 0.4, 0.08, 0.4, 0.12, 0.1, 0.2];
     let swing = g.swing();
-    let at = |method| speed(&g, &swing.run(&controls, &SwingOptions { method, record: false }).expect("the swing integrates"));
+    let at = |method| speed(&g, &swing.run(&controls, &DriveOptions { method, record: false }).expect("the swing integrates"));
     let (v_ref, v) = (at(Method::REFERENCE), at(Method::DEFAULT));
     assert!((v - v_ref).abs() < 2.0 * DEFAULT_RTOL * v_ref, "default {v} vs reference {v_ref} m/s");
 }
@@ -83,12 +84,12 @@ fn kutta_merson_at_the_thesis_tolerances_agrees_with_the_default() {
 fn event_times_converge_as_tolerances_tighten() {
     let g = golfer6("medium", "regular");
     let reference = run(&g, Method::REFERENCE);
-    let t_ref = reference.impact.as_ref().unwrap().t;
+    let t_ref = reference.stop.as_ref().unwrap().t;
     let errors: Vec<f64> = [1e-3, 1e-5, 1e-7]
         .iter()
         .map(|&rtol| {
             let r = run(&g, Method::Rosenbrock { rtol, atol: rtol * 1e-2 });
-            (r.impact.unwrap().t - t_ref).abs()
+            (r.stop.unwrap().t - t_ref).abs()
         })
         .collect();
     assert!(errors[1] < errors[0] && errors[2] < errors[1], "impact-time errors {errors:?}");
@@ -104,12 +105,12 @@ fn event_times_converge_as_tolerances_tighten() {
 fn a_swing_is_bit_for_bit_deterministic() {
     let g = golfer6("medium", "regular");
     let swing = g.swing();
-    let options = SwingOptions { method: Method::DEFAULT, record: true };
+    let options = DriveOptions { method: Method::DEFAULT, record: true };
     let a = swing.run(&CONTROLS, &options).unwrap();
     let b = swing.run(&CONTROLS, &options).unwrap();
     assert_eq!(a, b);
     // On other threads, concurrently.
-    let c: Vec<SwingResult> = std::thread::scope(|s| {
+    let c: Vec<DriveResult> = std::thread::scope(|s| {
         let hs: Vec<_> = (0..2).map(|_| s.spawn(|| swing.run(&CONTROLS, &options).unwrap())).collect();
         hs.into_iter().map(|h| h.join().unwrap()).collect()
     });
@@ -122,7 +123,7 @@ fn compiled_and_interpreted_equations_give_the_same_swing() {
     let model = gsim_tests::model("golfer6.gmodel");
     let interp = codegen::Interpreter::new(&model).expect("derives");
     let compiled = g.swing();
-    let interpreted = Swing::new(&interp, &g.scenario, g.constants.clone()).expect("scenario fits");
+    let interpreted = Drive::new(&interp, &g.scenario.rules(), g.constants.clone()).expect("scenario fits");
     let a = metrics(&compiled, &g, &CONTROLS);
     let b = metrics(&interpreted, &g, &CONTROLS);
     let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1.0);
@@ -140,7 +141,7 @@ fn locks_release_when_the_muscle_can_take_over_and_the_motion_is_continuous() {
     let g = golfer6("medium", "regular");
     let swing = g.swing();
     let info = g.system.info();
-    let r = swing.run(&CONTROLS, &SwingOptions { method: Method::DEFAULT, record: true }).unwrap();
+    let r = swing.run(&CONTROLS, &DriveOptions { method: Method::DEFAULT, record: true }).unwrap();
     let names: Vec<&str> = r.phases.iter().map(|p| info.variants[p.1].name.as_str()).collect();
     assert_eq!(names, ["EQNS5", "EQNS6", "EQNS1"], "shoulder released first, then the wrist");
     let windows = swing.windows(&CONTROLS).unwrap();
@@ -163,8 +164,8 @@ fn locks_release_when_the_muscle_can_take_over_and_the_motion_is_continuous() {
 fn bad_controls_are_errors_not_panics() {
     let g = golfer6("medium", "regular");
     let swing = g.swing();
-    let o = SwingOptions::default();
-    assert!(matches!(swing.run(&CONTROLS[..3], &o), Err(SimError::Controls(_))));
+    let o = DriveOptions::default();
+    assert!(matches!(swing.run(&CONTROLS[..3], &o), Err(DriveError::Controls(_))));
     let mut nan = CONTROLS;
     nan[2] = f64::NAN;
     let e = swing.run(&nan, &o).unwrap_err();
@@ -176,8 +177,8 @@ fn without_muscles_the_club_never_reaches_the_ball() {
     let g = golfer6("medium", "regular");
     // Every onset after t_max: the backswing just coasts.
     let late = [1.0, 0.1, 1.0, 0.1, 1.0, 0.1, 1.0];
-    let r = g.swing().run(&late, &SwingOptions::default()).unwrap();
-    assert!(r.impact.is_none());
+    let r = g.swing().run(&late, &DriveOptions::default()).unwrap();
+    assert!(r.stop.is_none());
     assert_eq!(r.t_end, g.scenario.t_max);
 }
 
@@ -188,7 +189,7 @@ fn shipped_controls_give_a_proper_swing_for_every_golfer_and_club() {
         for club in base.scenario.clubs.keys() {
             let g = golfer6(golfer, club);
             let named = g.scenario.shipped_controls(golfer, club).unwrap_or_else(|| panic!("no controls for {golfer}/{club}"));
-            let controls = sim_runtime::scenario::control_vector(g.system.info(), named).unwrap();
+            let controls = sim_runtime::controls::control_vector(g.system.info(), named).unwrap();
             let swing = g.swing();
             let m = metrics(&swing, &g, &controls);
             assert!(m.face_deviation_deg.abs() < 2.0, "{golfer}/{club}: face {} deg off the target line", m.face_deviation_deg);
@@ -196,7 +197,7 @@ fn shipped_controls_give_a_proper_swing_for_every_golfer_and_club() {
             // swings (README, "The ball"): bound the miss, do not hide it.
             assert!(m.miss_distance_cm < 80.0, "{golfer}/{club}: the clubhead misses the ball by {} cm", m.miss_distance_cm);
             let objective = Objective::new(g.swing(), &g.scenario).unwrap();
-            let e = objective.evaluate(&controls, &SwingOptions::default()).unwrap();
+            let e = objective.evaluate(&controls, &DriveOptions::default()).unwrap();
             for (p, v) in g.scenario.penalties.iter().zip(&e.parts) {
                 if p.name != "miss" && p.name != "face_deviation" {
                     assert_eq!(*v, 0.0, "{golfer}/{club}: penalty {} = {v}", p.name);
@@ -222,8 +223,8 @@ fn the_rigid_club_stays_rigid_when_the_arm_rotation_frees_the_golfers_joints() {
     let g = golfer6("medium", "rigid");
     let info = g.system.info();
     let swing = g.swing();
-    let r = swing.run(&CONTROLS, &SwingOptions { method: Method::DEFAULT, record: true }).expect("the swing integrates");
-    let impact = r.impact.as_ref().expect("impact");
+    let r = swing.run(&CONTROLS, &DriveOptions { method: Method::DEFAULT, record: true }).expect("the swing integrates");
+    let impact = r.stop.as_ref().expect("impact");
     assert!(impact.t > CONTROLS[6], "impact at {} s, before the arm-rotation onset {} s", impact.t, CONTROLS[6]);
     let shaft_locks: Vec<usize> = (0..info.locks.len()).filter(|&l| info.locks[l].name.starts_with("SHAFT")).collect();
     assert_eq!(shaft_locks.len(), 6);
@@ -237,7 +238,7 @@ fn the_rigid_club_stays_rigid_when_the_arm_rotation_frees_the_golfers_joints() {
     let n_q = info.coordinates.len();
     for name in ["QD3", "QD2", "QE3", "QE2", "QF3", "QF2"] {
         let q = info.coordinates.iter().position(|c| c == name).unwrap();
-        for s in r.trajectory.iter().chain([&sim_runtime::swing::Sample { t: impact.t, y: impact.y.clone(), variant: last }]) {
+        for s in r.trajectory.iter().chain([&sim_runtime::drive::Sample { t: impact.t, y: impact.y.clone(), variant: last }]) {
             assert_eq!(s.y[q], 0.0, "{name} = {} at {} s", s.y[q], s.t);
             assert_eq!(s.y[n_q + q], 0.0, "{name}' = {} at {} s", s.y[n_q + q], s.t);
         }
@@ -246,7 +247,7 @@ fn the_rigid_club_stays_rigid_when_the_arm_rotation_frees_the_golfers_joints() {
 
 #[test]
 fn timing_penalties_score_the_order_of_onsets_and_a_generator_on_at_impact() {
-    use sim_runtime::scenario::{Penalty, PenaltyKind, ScenarioError};
+    use gsim_golf::scenario::{Penalty, PenaltyKind, ScenarioError};
     let mut g = golfer6("medium", "regular");
     let timing = |name: &str, terms: &[(&str, f64)], high: f64| Penalty {
         name: name.to_string(),
@@ -264,8 +265,8 @@ fn timing_penalties_score_the_order_of_onsets_and_a_generator_on_at_impact() {
     // arm rotation starts 0.1 s before the wrist, which is on at impact.
     let controls = [0.0, 0.5, 0.03, 0.5, 0.2, 0.3, 0.1];
     let objective = Objective::new(g.swing(), &g.scenario).unwrap();
-    let e = objective.evaluate(&controls, &SwingOptions::default()).unwrap();
-    let impact = e.result.impact.as_ref().expect("impact").t;
+    let e = objective.evaluate(&controls, &DriveOptions::default()).unwrap();
+    let impact = e.result.stop.as_ref().expect("impact").t;
     assert!(impact < 0.5, "impact at {impact} s");
     assert!((e.parts[0] - 1000.0 * 0.1).abs() < 1e-9, "order: {}", e.parts[0]);
     assert!((e.parts[1] - 1000.0 * (0.5 - impact)).abs() < 1e-9, "on at impact: {}", e.parts[1]);
@@ -273,8 +274,8 @@ fn timing_penalties_score_the_order_of_onsets_and_a_generator_on_at_impact() {
     assert!((e.penalty - e.parts.iter().sum::<f64>()).abs() < 1e-12);
     // Without impact a term in `impact` scores nothing (no_impact does).
     let late = [1.0, 0.1, 1.0, 0.1, 1.0, 0.1, 1.0];
-    let e = objective.evaluate(&late, &SwingOptions::default()).unwrap();
-    assert!(e.result.impact.is_none());
+    let e = objective.evaluate(&late, &DriveOptions::default()).unwrap();
+    assert!(e.result.stop.is_none());
     assert_eq!(e.parts[1], 0.0);
     // A term the model does not have is an error that names it; so is the
     // stop of a generator without a duration.

@@ -36,6 +36,10 @@ bundled! {
 /// golfers, clubs, impact, release rules, penalties, shipped controls.
 pub const GOLFER6_SWING: &str = include_str!("../golfer6.swing.json");
 
+/// Where the model files were when this crate was built: the bundled
+/// scenario's model paths are relative to it.
+pub const MODELS_DIR: &str = env!("CARGO_MANIFEST_DIR");
+
 /// A compiled model and the text it was compiled from.
 pub struct Bundled {
     /// Path relative to `models/`.

@@ -1,15 +1,15 @@
-//! The simulation runtime: integrators with dense output and event location,
-//! muscle torque generators, constraint-variant switching, swing metrics and
-//! optimisers, for any model that implements the `System` trait.
+//! The simulation runtime, for any model that implements the `System` trait:
+//! integrators with dense output and event location, muscle torque
+//! generators, driven runs with constraint-variant switching, recorded time
+//! series, and the optimisers. Nothing here is about golf: a scenario (the
+//! `gsim-golf` crate) or any other caller says which outputs, locks and
+//! actuators matter, by name.
 
+pub mod controls;
+pub mod drive;
 pub mod integrate;
-pub mod metrics;
 pub mod muscle;
-pub mod objective;
 pub mod optimize;
-pub mod replay;
-pub mod report;
-pub mod scenario;
-pub mod swing;
+pub mod record;
 
 pub use gsim_system as system;

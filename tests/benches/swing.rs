@@ -9,7 +9,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use gsim_tests::golfer6;
-use sim_runtime::swing::{Method, SwingOptions};
+use sim_runtime::drive::{Method, DriveOptions};
 use std::hint::black_box;
 
 /// The controls of `tests/swing.rs`.
@@ -19,11 +19,11 @@ fn swing(c: &mut Criterion) {
     let g = golfer6("medium", "regular");
     let swing = g.swing();
     let named = g.scenario.shipped_controls("medium", "regular").expect("shipped controls");
-    let shipped = sim_runtime::scenario::control_vector(g.system.info(), named).expect("valid controls");
+    let shipped = sim_runtime::controls::control_vector(g.system.info(), named).expect("valid controls");
     let mut group = c.benchmark_group("swing");
     for (controls, which) in [(&shipped[..], "shipped"), (&CONTROLS[..], "hand_made")] {
         for (name, method) in [("default", Method::DEFAULT), ("kutta_merson_thesis", Method::THESIS)] {
-            let options = SwingOptions { method, record: false };
+            let options = DriveOptions { method, record: false };
             group.bench_function(format!("{which}/{name}"), |b| {
                 b.iter(|| swing.run(black_box(controls), &options).expect("integrates"))
             });

@@ -42,23 +42,36 @@ fn inputs(info: &gsim_system::ModelInfo) -> Vec<f64> {
     x
 }
 
-/// Runs the benchmarks and prints them.
-pub(crate) fn run(json: bool) -> Result<(), Reported> {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/golfer6.gmodel");
-    let c = crate::compile(&path)?;
+/// Runs the benchmarks on the scenario's model (golfer6 by default) and
+/// prints them.
+pub(crate) fn run(scenario: &crate::ScenarioArg, json: bool) -> Result<(), Reported> {
+    let study = scenario.study()?;
+    let s = study.setup(None, None)?;
+    let model = s.model.compiled.as_ref().map(|c| &c.model).ok_or_else(|| {
+        Reported(format!("error: the scenario's model `{}` was found by its bundled name, not as a file: bench needs its text", study.scenario().model))
+    })?;
     let mut results: Vec<(String, f64)> = Vec::new();
     let mut derive_ms: Vec<f64> = (0..15)
         .map(|_| {
             let t = Instant::now();
-            let eq = codegen::derive(&c.model).expect("golfer6 derives");
+            let eq = codegen::derive(model);
             std::hint::black_box(&eq);
             t.elapsed().as_secs_f64() * 1e3
         })
         .collect();
     derive_ms.sort_by(f64::total_cmp);
-    results.push(("derive_golfer6_ms".into(), derive_ms[derive_ms.len() / 2]));
-    let interp = codegen::Interpreter::new(&c.model).map_err(|e| Reported(format!("error: {e}")))?;
-    let compiled = crate::bundled_system(&path, &c)?;
+    results.push((format!("derive_{}_ms", model.name.replace('-', "_")), derive_ms[derive_ms.len() / 2]));
+    let interp = codegen::Interpreter::new(model).map_err(|e| Reported(format!("error: {e}")))?;
+    // The compiled code: the setup's own when it runs compiled, else built
+    // (or found) in the cache.
+    let compiled_model;
+    let compiled: &dyn System = if s.system().backend() == "compiled" {
+        s.system()
+    } else {
+        let path = s.model.path.as_deref().expect("read from a file");
+        compiled_model = gsim_load::open(path, &gsim_load::LoadOptions { backend: gsim_load::BackendChoice::Compiled, ..Default::default() })?;
+        &*compiled_model.system
+    };
     let info = compiled.info();
     let x = inputs(info);
     for (label, sys) in [("", compiled), ("interp_", &interp as &dyn System)] {
@@ -74,14 +87,14 @@ pub(crate) fn run(json: bool) -> Result<(), Reported> {
             results.push((format!("full_{label}{vname}_ns"), time_ns(15, n, full)));
         }
     }
-    // One swing t = 0 → impact, compiled, default integrator: the shipped
-    // controls of the default golfer and club.
-    let s = crate::swing::setup(crate::swing::Pick::default())?;
-    let controls = crate::swing::controls(&s, None)?;
-    let swing = sim_runtime::swing::Swing::new(s.system, &s.scenario, s.constants.clone()).map_err(|e| Reported(format!("error: {e}")))?;
-    let options = sim_runtime::swing::SwingOptions::default();
+    // One swing t = 0 → impact with the setup's back end, default
+    // integrator: the shipped controls of the default golfer and club.
+    let controls = s.shipped_controls()?;
+    let drive = s.drive()?;
+    let options = sim_runtime::drive::DriveOptions::default();
+    drive.run(&controls, &options).map_err(|e| Reported(format!("error: the shipped swing does not integrate: {e}")))?;
     let mut one = || {
-        std::hint::black_box(swing.run(std::hint::black_box(&controls), &options).expect("the shipped swing integrates"));
+        std::hint::black_box(drive.run(std::hint::black_box(&controls), &options).expect("integrated once already"));
     };
     let n = calibrate(&mut one).max(3);
     results.push(("swing_ms".into(), time_ns(15, n, one) * 1e-6));

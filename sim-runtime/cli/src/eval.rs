@@ -1,5 +1,6 @@
 //! `gsim eval`: one evaluation of the equations, printed as EVAL JSON, by the
-//! interpreter (any model file) or the compiled code of a bundled model.
+//! interpreter or by compiled code (bundled, or built into the cache), for
+//! any model file.
 
 use crate::Reported;
 use gsim_system::{Scratch, System};
@@ -12,15 +13,10 @@ pub(crate) fn run(
     variant: Option<&str>,
     compiled: bool,
 ) -> Result<(), Reported> {
-    let c = crate::compile(file)?;
-    let model = &c.model;
-    let interp;
-    let system: &dyn System = if compiled {
-        crate::bundled_system(file, &c)?
-    } else {
-        interp = codegen::Interpreter::new(model).map_err(|e| Reported(format!("error: {}: {e}", file.display())))?;
-        &interp
-    };
+    let choice = if compiled { gsim_load::BackendChoice::Compiled } else { gsim_load::BackendChoice::Interpreted };
+    let loaded = gsim_load::open(file, &gsim_load::LoadOptions { backend: choice, ..Default::default() })?;
+    let model = &loaded.compiled.as_ref().expect("opened from a file").model;
+    let system: &dyn System = &*loaded.system;
     let info = system.info();
     let v = match variant {
         None => 0,

@@ -1,6 +1,6 @@
 //! `gsim`: the command-line front end. Argument parsing and reporting only;
 //! every command is a function of the libraries (`model-dsl`, `codegen`,
-//! `sim-runtime`).
+//! `gsim-load`, `sim-runtime`, `gsim-golf`).
 //!
 //! Exit status: 0 on success, 1 for bad input (a model with errors, a state
 //! file that does not fit the model), 2 for usage errors (clap's own).
@@ -8,14 +8,11 @@
 //! `error: MESSAGE`; never a panic or a backtrace.
 
 mod bench;
-mod calibrate;
 mod eval;
-mod optimize;
-mod reproduce;
+mod golf;
 mod state;
-mod swing;
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -44,7 +41,7 @@ enum Command {
         /// Constraint variant; default: the model's first.
         #[arg(long)]
         variant: Option<String>,
-        /// Use the compiled code of a bundled model instead of the interpreter.
+        /// Use compiled code instead of the interpreter (same numbers).
         #[arg(long)]
         compiled: bool,
     },
@@ -53,7 +50,7 @@ enum Command {
         /// The model file.
         file: PathBuf,
     },
-    /// Simulate one downswing of the reference model and print its summary.
+    /// Simulate one downswing with the shipped (or given) controls and print its summary.
     Swing {
         #[command(flatten)]
         who: Who,
@@ -70,7 +67,7 @@ enum Command {
         #[arg(long)]
         thesis_integrator: bool,
     },
-    /// Optimise the muscle controls of the reference model for one golfer and club.
+    /// Optimise the muscle controls of one golfer and club.
     Optimize {
         #[command(flatten)]
         who: Who,
@@ -89,13 +86,12 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Choose each golfer's strength so that its optimised clubhead speed hits the thesis's (Table 3.1.2.1).
+    /// Choose each golfer's strength so that its optimised clubhead speed hits the scenario's target (Table 3.1.2.1).
     Calibrate {
         #[command(flatten)]
         search: Search,
-        /// A scenario file in place of models/golfer6.swing.json (its models must be bundled).
-        #[arg(long, value_name = "FILE")]
-        scenario: Option<PathBuf>,
+        #[command(flatten)]
+        scenario: ScenarioArg,
         /// Start every CMA-ES search at the golfer's shipped controls (a local refinement: minutes, not a fresh search).
         #[arg(long)]
         from_shipped: bool,
@@ -111,9 +107,8 @@ enum Command {
         /// Folder of the report.
         #[arg(long)]
         out: PathBuf,
-        /// A scenario file in place of models/golfer6.swing.json: its models bundled, its golfers and clubs named as the reference's.
-        #[arg(long, value_name = "FILE")]
-        scenario: Option<PathBuf>,
+        #[command(flatten)]
+        scenario: ScenarioArg,
         #[command(flatten)]
         search: Search,
     },
@@ -122,10 +117,49 @@ enum Command {
         /// Print BENCH JSON.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        scenario: ScenarioArg,
     },
 }
 
-/// Which golfer swings which club.
+/// A scenario file and how to run its models.
+#[derive(clap::Args, Clone)]
+struct ScenarioArg {
+    /// A scenario file (golfers, clubs, penalties, controls; its model any .gmodel path, relative to the scenario) in place of models/golfer6.swing.json.
+    #[arg(long, value_name = "FILE")]
+    scenario: Option<PathBuf>,
+    /// How the models run: compiled code when some matches their text, else the interpreter (auto); always the interpreter; or compiled code, built into the cache when missing.
+    #[arg(long, value_enum, default_value = "auto")]
+    backend: BackendArg,
+}
+
+/// `--backend`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum BackendArg {
+    /// Compiled code (bundled or cached) when its text matches, else the interpreter.
+    Auto,
+    /// Always the interpreter.
+    Interpreted,
+    /// Compiled code; built into the cache when missing.
+    Compiled,
+}
+
+impl ScenarioArg {
+    fn load_options(&self) -> gsim_load::LoadOptions {
+        let backend = match self.backend {
+            BackendArg::Auto => gsim_load::BackendChoice::Auto,
+            BackendArg::Interpreted => gsim_load::BackendChoice::Interpreted,
+            BackendArg::Compiled => gsim_load::BackendChoice::Compiled,
+        };
+        gsim_load::LoadOptions { backend, ..gsim_load::LoadOptions::default() }
+    }
+
+    fn study(&self) -> Result<gsim_golf::Study, Reported> {
+        gsim_golf::Study::open_or_reference(self.scenario.as_deref(), &self.load_options()).map_err(Reported::from)
+    }
+}
+
+/// Which golfer swings which club, in which scenario.
 #[derive(clap::Args)]
 struct Who {
     /// Golfer: slow, medium or fast (default: the scenario's).
@@ -134,14 +168,13 @@ struct Who {
     /// Club: flexible, regular, stiff or rigid (default: the scenario's).
     #[arg(long)]
     club: Option<String>,
-    /// A scenario file (golfers, clubs, penalties, shipped controls; its models must be bundled) in place of models/golfer6.swing.json.
-    #[arg(long, value_name = "FILE")]
-    scenario: Option<PathBuf>,
+    #[command(flatten)]
+    scenario: ScenarioArg,
 }
 
 impl Who {
-    fn pick(&self) -> swing::Pick<'_> {
-        swing::Pick { scenario: self.scenario.as_deref(), golfer: self.golfer.as_deref(), club: self.club.as_deref() }
+    fn setup(&self) -> Result<gsim_golf::Setup, Reported> {
+        Ok(self.scenario.study()?.setup(self.golfer.as_deref(), self.club.as_deref())?)
     }
 }
 
@@ -150,7 +183,7 @@ impl Who {
 struct Search {
     /// Search method.
     #[arg(long, value_enum, default_value = "cmaes")]
-    method: optimize::SearchMethod,
+    method: MethodArg,
     /// Seed of every random draw: same seed, same result, whatever the thread count.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -159,9 +192,57 @@ struct Search {
     budget: Option<u64>,
 }
 
+/// `--method`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum MethodArg {
+    /// The thesis's genetic algorithm (Appendix D): 200 × 2000.
+    Ga,
+    /// CMA-ES with bounds and BIPOP restarts.
+    Cmaes,
+}
+
+impl Search {
+    fn config(&self) -> gsim_golf::search::SearchConfig {
+        let method = match self.method {
+            MethodArg::Ga => gsim_golf::search::SearchMethod::Ga,
+            MethodArg::Cmaes => gsim_golf::search::SearchMethod::Cmaes,
+        };
+        gsim_golf::search::SearchConfig { method, seed: self.seed, budget: self.budget, ..Default::default() }
+    }
+}
+
 /// A failure already rendered for the user.
 #[derive(Debug)]
 pub(crate) struct Reported(pub(crate) String);
+
+impl From<gsim_golf::StudyError> for Reported {
+    fn from(e: gsim_golf::StudyError) -> Reported {
+        match e {
+            gsim_golf::StudyError::Load(l) => Reported::from(l),
+            other => Reported(format!("error: {other}")),
+        }
+    }
+}
+
+impl From<gsim_load::LoadError> for Reported {
+    fn from(e: gsim_load::LoadError) -> Reported {
+        match e {
+            gsim_load::LoadError::Model(c) => rendered(&c),
+            other => Reported(format!("error: {other}")),
+        }
+    }
+}
+
+/// A model's errors, located, and how many there were.
+fn rendered(e: &model_dsl::CompileError) -> Reported {
+    let n = e.error_count();
+    let mut s = e.render();
+    if let model_dsl::CompileError::Invalid { sources, .. } = e {
+        let root = sources.files().next().map(|(_, f)| f.path.display().to_string()).unwrap_or_default();
+        s.push_str(&format!("error: {root} has {n} error{}\n", if n == 1 { "" } else { "s" }));
+    }
+    Reported(s)
+}
 
 fn main() -> ExitCode {
     exit_quietly_when_stdout_closes();
@@ -170,31 +251,15 @@ fn main() -> ExitCode {
         Command::Check { file } => check(&file),
         Command::Eval { file, state, variant, compiled } => eval::run(&file, state.as_deref(), variant.as_deref(), compiled),
         Command::Codegen { file } => codegen_cmd(&file),
-        Command::Bench { json } => bench::run(json),
+        Command::Bench { json, scenario } => bench::run(&scenario, json),
         Command::Swing { who, controls, out, json, thesis_integrator } => {
-            swing::run(&who.pick(), controls.as_deref(), out.as_deref(), json, thesis_integrator)
+            golf::swing(&who, controls.as_deref(), out.as_deref(), json, thesis_integrator)
         }
-        Command::Optimize { who, search, out, resume, start, json } => optimize::run(&optimize::Request {
-            who: who.pick(),
-            method: search.method,
-            seed: search.seed,
-            budget: search.budget,
-            out: out.as_deref(),
-            resume,
-            start: start.as_deref(),
-            json,
-        }),
-        Command::Reproduce { quick, out, scenario, search } => reproduce::run(&reproduce::Request {
-            quick,
-            out: &out,
-            scenario: scenario.as_deref(),
-            method: search.method,
-            seed: search.seed,
-            budget: search.budget,
-        }),
-        Command::Calibrate { search, scenario, from_shipped, json } => {
-            calibrate::run(scenario.as_deref(), search.method, search.seed, search.budget, from_shipped, json)
+        Command::Optimize { who, search, out, resume, start, json } => {
+            golf::optimize(&who, &search, out.as_deref(), resume, start.as_deref(), json)
         }
+        Command::Reproduce { quick, out, scenario, search } => golf::reproduce(&scenario, &search, quick, &out),
+        Command::Calibrate { search, scenario, from_shipped, json } => golf::calibrate(&scenario, &search, from_shipped, json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -225,14 +290,7 @@ fn exit_quietly_when_stdout_closes() {
 
 /// Compiles a model file, rendering errors the way the contract says.
 pub(crate) fn compile(file: &std::path::Path) -> Result<model_dsl::Compiled, Reported> {
-    model_dsl::compile_path(file).map_err(|e| {
-        let n = e.error_count();
-        let mut s = e.render();
-        if matches!(e, model_dsl::CompileError::Invalid { .. }) {
-            s.push_str(&format!("error: {} has {n} error{}\n", file.display(), if n == 1 { "" } else { "s" }));
-        }
-        Reported(s)
-    })
+    model_dsl::compile_path(file).map_err(|e| rendered(&e))
 }
 
 fn check(file: &std::path::Path) -> Result<(), Reported> {
@@ -242,29 +300,6 @@ fn check(file: &std::path::Path) -> Result<(), Reported> {
     }
     print!("{}", model_dsl::summary(&c.model));
     Ok(())
-}
-
-/// The compiled code of the bundled model `file`, checked to be built from the
-/// same text.
-pub(crate) fn bundled_system(file: &std::path::Path, c: &model_dsl::Compiled) -> Result<&'static dyn gsim_system::System, Reported> {
-    let canonical = std::fs::canonicalize(file).unwrap_or_else(|_| file.to_path_buf());
-    let b = models::find(&canonical).ok_or_else(|| {
-        let names: Vec<&str> = models::bundled().iter().map(|b| b.file).collect();
-        Reported(format!(
-            "error: {} is not a bundled model, so it has no compiled code (bundled: {}); drop --compiled to interpret it",
-            file.display(),
-            names.join(", ")
-        ))
-    })?;
-    let texts: Vec<&str> = c.sources.files().map(|(_, f)| f.text.as_str()).collect();
-    if codegen::emit::source_hash(&texts) != b.hash {
-        return Err(Reported(format!(
-            "error: {} has changed since the compiled `{}` was built; rebuild (cargo build --release) or drop --compiled",
-            file.display(),
-            b.file
-        )));
-    }
-    Ok(b.system)
 }
 
 fn codegen_cmd(file: &std::path::Path) -> Result<(), Reported> {

@@ -266,7 +266,7 @@ fn optimize_holds_the_scenarios_fixed_controls() {
     let bad = scratch("bad-fixed.json", &scenario.to_string());
     let (code, _, err) = gsim(&["optimize", "--scenario", &bad, "--budget", "60"]);
     assert_eq!(code, 1);
-    assert!(err.contains("unknown control (in fixed) `TORSO.offset`"), "{err}");
+    assert!(err.contains("unknown control `TORSO.offset` in fixed"), "{err}");
     let (code, _, err) = gsim(&["swing", "--scenario", "/nonexistent/scenario.json"]);
     assert_eq!(code, 1);
     assert!(err.contains("cannot read /nonexistent/scenario.json"), "{err}");

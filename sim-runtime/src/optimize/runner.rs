@@ -131,6 +131,8 @@ pub struct Progress {
     pub generation_best: Option<f64>,
     /// Best objective so far.
     pub best: Option<f64>,
+    /// The evaluation budget of the run, if it has one.
+    pub max_evaluations: Option<u64>,
 }
 
 /// The outcome of [`Runner::run`].
@@ -444,6 +446,7 @@ impl<'a, O: Optimizer> Runner<'a, O> {
                     failures: self.state.failures,
                     generation_best,
                     best: self.state.best.as_ref().map(|b| b.objective),
+                    max_evaluations: self.limits.max_evaluations,
                 });
             }
             if self

@@ -10,9 +10,10 @@
 //! `t_max` scores its weight and a clubhead speed of zero. A swing that fails
 //! to integrate scores as the worst (`None`).
 
-use crate::muscle::Window;
-use crate::scenario::{control_names, Penalty, PenaltyKind, Scenario, ScenarioError};
-use crate::swing::{SimError, Swing, SwingOptions, SwingResult};
+use sim_runtime::muscle::Window;
+use crate::scenario::{Penalty, PenaltyKind, Scenario, ScenarioError};
+use sim_runtime::controls::control_names;
+use sim_runtime::drive::{Drive, DriveError, DriveOptions, DriveResult};
 
 /// One evaluated swing.
 #[derive(Clone, Debug, PartialEq)]
@@ -26,7 +27,7 @@ pub struct Evaluation {
     /// Each penalty's contribution, in scenario order.
     pub parts: Vec<f64>,
     /// The simulation.
-    pub result: SwingResult,
+    pub result: DriveResult,
 }
 
 enum Resolved {
@@ -47,15 +48,15 @@ enum Time {
 
 /// A swing with its penalties resolved against the model.
 pub struct Objective<'a> {
-    swing: Swing<'a>,
+    drive: Drive<'a>,
     penalties: Vec<(Penalty, Resolved)>,
     speed: usize,
 }
 
 impl<'a> Objective<'a> {
     /// Resolves the scenario's penalties for a prepared swing.
-    pub fn new(mut swing: Swing<'a>, scenario: &Scenario) -> Result<Objective<'a>, ScenarioError> {
-        let info = swing.info().clone();
+    pub fn new(mut drive: Drive<'a>, scenario: &Scenario) -> Result<Objective<'a>, ScenarioError> {
+        let info = drive.info().clone();
         let unknown = |what: &'static str, name: &str| ScenarioError::Unknown { model: info.name.clone(), what, name: name.to_string() };
         let mut penalties = Vec::new();
         for p in &scenario.penalties {
@@ -69,8 +70,8 @@ impl<'a> Objective<'a> {
                         let i = info.coordinates.iter().position(|q| q == c).ok_or_else(|| unknown("coordinate", c))?;
                         comb.push((i, *k));
                     }
-                    swing.watch(comb);
-                    Resolved::Range(swing_ranges(&swing) - 1)
+                    drive.watch(comb);
+                    Resolved::Range(drive.watched() - 1)
                 }
                 PenaltyKind::Timing { combination } => {
                     let controls = control_names(&info);
@@ -94,30 +95,30 @@ impl<'a> Objective<'a> {
             penalties.push((p.clone(), r));
         }
         let speed = info.kinematic_output(&scenario.metrics.speed).ok_or_else(|| unknown("kinematic output", &scenario.metrics.speed))?;
-        Ok(Objective { swing, penalties, speed })
+        Ok(Objective { drive, penalties, speed })
     }
 
-    /// The prepared swing.
-    pub fn swing(&self) -> &Swing<'a> {
-        &self.swing
+    /// The prepared run.
+    pub fn drive(&self) -> &Drive<'a> {
+        &self.drive
     }
 
     /// Activation windows of a control vector.
-    pub fn windows(&self, controls: &[f64]) -> Result<Vec<Window>, SimError> {
-        self.swing.windows(controls)
+    pub fn windows(&self, controls: &[f64]) -> Result<Vec<Window>, DriveError> {
+        self.drive.windows(controls)
     }
 
     /// Simulates and scores one control vector.
-    pub fn evaluate(&self, controls: &[f64], options: &SwingOptions) -> Result<Evaluation, SimError> {
-        let result = self.swing.run(controls, options)?;
-        let windows = self.swing.windows(controls)?;
-        let speed = result.impact.as_ref().map_or(0.0, |i| i.kinematic[self.speed]);
+    pub fn evaluate(&self, controls: &[f64], options: &DriveOptions) -> Result<Evaluation, DriveError> {
+        let result = self.drive.run(controls, options)?;
+        let windows = self.drive.windows(controls)?;
+        let speed = result.stop.as_ref().map_or(0.0, |i| i.kinematic[self.speed]);
         let band = |p: &Penalty, lo: f64, hi: f64| (p.low - lo).max(0.0) + (hi - p.high).max(0.0);
         let parts: Vec<f64> = self
             .penalties
             .iter()
             .map(|(p, r)| match r {
-                Resolved::Impact(k) => result.impact.as_ref().map_or(0.0, |i| p.weight * band(p, i.kinematic[*k], i.kinematic[*k])),
+                Resolved::Impact(k) => result.stop.as_ref().map_or(0.0, |i| p.weight * band(p, i.kinematic[*k], i.kinematic[*k])),
                 Resolved::Range(k) => p.weight * band(p, result.ranges[*k].0, result.ranges[*k].1),
                 Resolved::Timing(terms) => {
                     let mut v = 0.0;
@@ -125,7 +126,7 @@ impl<'a> Objective<'a> {
                         v += k * match *t {
                             Time::Control(i) => controls[i],
                             Time::Stop(a) => windows[a].stop,
-                            Time::Impact => match &result.impact {
+                            Time::Impact => match &result.stop {
                                 Some(i) => i.t,
                                 None => return 0.0,
                             },
@@ -134,7 +135,7 @@ impl<'a> Objective<'a> {
                     p.weight * band(p, v, v)
                 }
                 Resolved::NoImpact => {
-                    if result.impact.is_none() {
+                    if result.stop.is_none() {
                         p.weight
                     } else {
                         0.0
@@ -145,8 +146,4 @@ impl<'a> Objective<'a> {
         let penalty: f64 = parts.iter().sum();
         Ok(Evaluation { speed, penalty, objective: speed - penalty, parts, result })
     }
-}
-
-fn swing_ranges(s: &Swing<'_>) -> usize {
-    s.watched()
 }

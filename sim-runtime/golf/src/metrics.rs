@@ -26,9 +26,10 @@
 //!   (trapezoidal rule on the accepted steps, so it measures the integration
 //!   and the equations together).
 
-use crate::muscle::Window;
+use sim_runtime::muscle::Window;
 use crate::scenario::{MetricOutputs, Scenario};
-use crate::swing::{Swing, SwingResult};
+use sim_runtime::drive::{Drive, DriveResult};
+use sim_runtime::record::Row;
 use gsim_system::Scratch;
 use serde::Serialize;
 
@@ -91,71 +92,15 @@ pub struct SwingMetrics {
     pub rhs_evals: usize,
 }
 
-/// One recorded step with everything evaluated: inputs applied, full outputs.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Row {
-    /// Time.
-    pub t: f64,
-    /// Variant in force.
-    pub variant: usize,
-    /// `[q, u]`.
-    pub y: Vec<f64>,
-    /// Inputs as applied: muscle torques, or holding torques where held.
-    pub inputs: Vec<f64>,
-    /// Every output.
-    pub outputs: Vec<f64>,
-    /// Reactions.
-    pub reactions: Vec<f64>,
-    /// `[q̇, u̇]`.
-    pub ydot: Vec<f64>,
-}
-
-/// Evaluates every recorded step of a swing.
-pub fn rows(swing: &Swing<'_>, windows: &[Window], result: &SwingResult) -> Vec<Row> {
-    let sys = swing.system();
-    let info = swing.info();
-    let mut scratch = Scratch::for_system(sys);
-    let n = info.coordinates.len() + info.speeds.len();
-    let mut samples: Vec<(f64, usize, Vec<f64>)> = result.trajectory.iter().map(|s| (s.t, s.variant, s.y.clone())).collect();
-    if let Some(imp) = &result.impact {
-        if samples.last().is_none_or(|s| s.0 < imp.t) {
-            samples.push((imp.t, imp.variant, imp.y.clone()));
-        }
-    }
-    samples
-        .into_iter()
-        .map(|(t, variant, y)| {
-            let mut x = swing.inputs_at(windows, t, &y);
-            let mut out = vec![0.0; info.full_len(variant)];
-            sys.full(variant, &x, &mut scratch, &mut out);
-            let locks = &info.variants[variant].locks;
-            for (k, &l) in locks.iter().enumerate() {
-                x[info.inputs_offset() + info.locks[l].held_by] = out[n + k];
-            }
-            let r0 = n + locks.len();
-            let o0 = r0 + info.reactions.len();
-            Row {
-                t,
-                variant,
-                y,
-                inputs: x[info.inputs_offset()..].to_vec(),
-                outputs: out[o0..].to_vec(),
-                reactions: out[r0..o0].to_vec(),
-                ydot: out[..n].to_vec(),
-            }
-        })
-        .collect()
-}
-
 fn output(info: &gsim_system::ModelInfo, name: &str) -> Result<usize, String> {
     info.output(name).ok_or_else(|| format!("the model has no output `{name}` (named by the scenario's metrics)"))
 }
 
 /// The metrics of a recorded swing that reached impact.
-pub fn measure(swing: &Swing<'_>, scenario: &Scenario, result: &SwingResult, rows: &[Row]) -> Result<SwingMetrics, String> {
-    let info = swing.info();
+pub fn measure(drive: &Drive<'_>, scenario: &Scenario, result: &DriveResult, rows: &[Row]) -> Result<SwingMetrics, String> {
+    let info = drive.info();
     let m: &MetricOutputs = &scenario.metrics;
-    let impact = result.impact.as_ref().ok_or("no impact: the clubhead did not reach the ball before t_max")?;
+    let impact = result.stop.as_ref().ok_or("no impact: the clubhead did not reach the ball before t_max")?;
     let o = |name: &str| output(info, name);
     let (speed, lead, droop, kick, elev, dev, miss) = (o(&m.speed)?, o(&m.lead)?, o(&m.droop)?, o(&m.kick)?, o(&m.elev)?, o(&m.dev)?, o(&m.miss)?);
     let gf: Vec<usize> = m.grip_force.iter().map(|n| o(n)).collect::<Result<_, _>>()?;
@@ -175,10 +120,10 @@ pub fn measure(swing: &Swing<'_>, scenario: &Scenario, result: &SwingResult, row
         let i = info.coordinates.iter().position(|q| q == c).ok_or_else(|| format!("no coordinate `{c}`"))?;
         straight[i] = 0.0;
     }
-    let sys = swing.system();
+    let sys = drive.system();
     let mut scratch = Scratch::for_system(sys);
-    let windows = vec![crate::muscle::Window { onset: f64::INFINITY, stop: f64::INFINITY }; info.actuators.len()];
-    let x = swing.inputs_at(&windows, impact.t, &straight);
+    let windows = vec![Window { onset: f64::INFINITY, stop: f64::INFINITY }; info.actuators.len()];
+    let x = drive.inputs_at(&windows, impact.t, &straight);
     let mut kin = vec![0.0; info.kinematic_outputs.len()];
     sys.kinematic(&x, &mut scratch, &mut kin);
     let kin_of = |k: usize| -> Result<f64, String> {
@@ -188,7 +133,7 @@ pub fn measure(swing: &Swing<'_>, scenario: &Scenario, result: &SwingResult, row
     let (elev0, dev0) = (kin_of(elev)?, kin_of(dev)?);
     let deg = f64::to_degrees;
     // Swing plane through the shaft and the clubhead velocity.
-    let plane = |r: &super::metrics::Row| -> f64 {
+    let plane = |r: &Row| -> f64 {
         let p = |i: usize| [r.outputs[pts[i][0]], r.outputs[pts[i][1]], r.outputs[pts[i][2]]];
         let (a, b) = (p(m.plane_grip), p(m.plane_tip));
         let s = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];

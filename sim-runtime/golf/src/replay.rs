@@ -15,8 +15,8 @@
 //! shaft dampers to a few tens of microseconds) rather than with the
 //! default Rosenbrock method's millisecond steps.
 
-use crate::integrate::{Event, Integrator, IntegrationError, OdeSystem, RhsError, Ros34Pw2, Ros34Pw2Options};
-use crate::metrics::Row;
+use sim_runtime::integrate::{Event, Integrator, IntegrationError, OdeSystem, RhsError, Ros34Pw2, Ros34Pw2Options};
+use sim_runtime::record::Row;
 use crate::scenario::ClubReplaySpec;
 use gsim_system::{ModelInfo, Scratch, System};
 

@@ -7,7 +7,7 @@
 //! PNG text uses a font shipped with the crate (DejaVu Sans), so plots render
 //! on a machine without fonts.
 
-use crate::metrics::Row;
+use sim_runtime::record::Row;
 use crate::scenario::Scenario;
 use gsim_system::ModelInfo;
 use plotters::coord::Shift;
@@ -34,29 +34,6 @@ pub enum ReportError {
 
 fn io(path: &Path, e: impl std::fmt::Display) -> ReportError {
     ReportError::Io { path: path.display().to_string(), message: e.to_string() }
-}
-
-/// Writes the time series: `t`, `variant`, coordinates, speeds, inputs as
-/// applied (muscle or holding torques), reactions, outputs.
-pub fn write_csv(path: &Path, info: &ModelInfo, rows: &[Row]) -> Result<(), ReportError> {
-    let mut w = csv::Writer::from_path(path).map_err(|e| io(path, e))?;
-    let u = &info.units;
-    let mut header = vec!["t [s]".to_string(), "variant".to_string()];
-    let named = |names: &[String], units: &[String]| -> Vec<String> {
-        names.iter().zip(units).map(|(n, u)| format!("{n} [{u}]")).collect()
-    };
-    header.extend(named(&info.coordinates, &u.coordinates));
-    header.extend(named(&info.speeds, &u.speeds));
-    header.extend(named(&info.inputs, &u.inputs));
-    header.extend(named(&info.reactions, &u.reactions));
-    header.extend(named(&info.outputs, &u.outputs));
-    w.write_record(&header).map_err(|e| io(path, e))?;
-    for r in rows {
-        let mut rec = vec![format!("{}", r.t), info.variants[r.variant].name.clone()];
-        rec.extend(r.y.iter().chain(&r.inputs).chain(&r.reactions).chain(&r.outputs).map(|v| format!("{v}")));
-        w.write_record(&rec).map_err(|e| io(path, e))?;
-    }
-    w.flush().map_err(|e| io(path, e))
 }
 
 /// A line plot: named series of `(x, y)`.

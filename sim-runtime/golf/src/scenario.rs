@@ -8,34 +8,11 @@
 //! swing metrics read, the penalties of the objective and the shipped
 //! controls.
 
-use crate::muscle::Eccentric;
+use sim_runtime::controls::{ControlError, SearchSpace};
+use sim_runtime::drive::{DriveRules, ReleaseRule};
+use sim_runtime::muscle::Eccentric;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-
-/// How a held lock may be released (see `swing.rs`).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ReleaseRule {
-    /// Before the actuator's onset: `never` release (the shoulder: MUSCLE's
-    /// `TAB3M = -1e9` sentinel), or compare with a zero torque (the wrist:
-    /// `TBC3M = 0`).
-    #[serde(default)]
-    pub before_onset: BeforeOnset,
-    /// No release before this time (the wrist: `T .GT. .1`).
-    #[serde(default)]
-    pub not_before: f64,
-}
-
-/// What a lock's actuator offers before its onset.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum BeforeOnset {
-    /// Nothing: the lock holds until the actuator is on.
-    #[default]
-    Never,
-    /// A zero torque, compared with the holding torque like any other.
-    Zero,
-}
 
 /// A club: a parameter set, and possibly a model of its own (the rigid club).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -274,7 +251,12 @@ impl Scenario {
     pub fn read(path: &std::path::Path) -> Result<Scenario, ScenarioError> {
         let p = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io { path: p.clone(), source })?;
-        serde_json::from_str(&text).map_err(|e| ScenarioError::Format { path: p, message: e.to_string() })
+        Scenario::parse(&text, &p)
+    }
+
+    /// A scenario from its JSON text; `path` names it in errors.
+    pub fn parse(text: &str, path: &str) -> Result<Scenario, ScenarioError> {
+        serde_json::from_str(text).map_err(|e| ScenarioError::Format { path: path.to_string(), message: e.to_string() })
     }
 
     /// The model file a club is simulated with (relative to the scenario).
@@ -338,110 +320,22 @@ impl Scenario {
     }
 }
 
-/// Names of a model's controls, in the order of a control vector: for each
-/// actuator its onset, then its duration if it has one.
-pub fn control_names(info: &gsim_system::ModelInfo) -> Vec<String> {
-    let mut v = Vec::new();
-    for a in &info.actuators {
-        v.push(format!("{}.onset", a.name));
-        if a.has_duration {
-            v.push(format!("{}.duration", a.name));
+impl Scenario {
+    /// The rules of its driven runs: stop at impact, release rules, the
+    /// eccentric reading.
+    pub fn rules(&self) -> DriveRules {
+        DriveRules {
+            t_max: self.t_max,
+            stop: Some(self.impact.clone()),
+            release: self.release.clone(),
+            release_all_at_onset: self.release_all_at_onset.clone(),
+            eccentric: self.eccentric,
         }
     }
-    v
-}
 
-/// The controls a search varies, their bounds, and the values of the ones
-/// the scenario fixes: a searched vector has only the free controls, in
-/// [`control_names`] order, and [`SearchSpace::expand`] makes it whole.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SearchSpace {
-    /// Every control, free ones holding a placeholder.
-    template: Vec<f64>,
-    /// Indices of the free controls in the full vector.
-    free: Vec<usize>,
-    lower: Vec<f64>,
-    upper: Vec<f64>,
-}
-
-impl SearchSpace {
-    /// The search space of `info`'s controls under `scenario`: bounds from
-    /// [`Scenario::bounds`] (without an entry, `[0, t_max]`), fixed values
-    /// from [`Scenario::fixed`].
-    pub fn new(info: &gsim_system::ModelInfo, scenario: &Scenario) -> Result<SearchSpace, ScenarioError> {
-        let names = control_names(info);
-        for k in scenario.bounds.keys() {
-            if k != "onset" && k != "duration" && !names.contains(k) {
-                return Err(ScenarioError::Unknown { model: info.name.clone(), what: "control (in bounds)", name: k.clone() });
-            }
-        }
-        for (k, v) in &scenario.fixed {
-            if !names.contains(k) {
-                return Err(ScenarioError::Unknown { model: info.name.clone(), what: "control (in fixed)", name: k.clone() });
-            }
-            if !(v.is_finite() && *v >= 0.0) {
-                return Err(ScenarioError::Format { path: "scenario".into(), message: format!("fixed `{k}` must be a time ≥ 0 s, not {v}") });
-            }
-        }
-        let mut space = SearchSpace { template: Vec::new(), free: Vec::new(), lower: Vec::new(), upper: Vec::new() };
-        for (i, n) in names.iter().enumerate() {
-            if let Some(&v) = scenario.fixed.get(n) {
-                space.template.push(v);
-                continue;
-            }
-            let kind = if n.ends_with(".duration") { "duration" } else { "onset" };
-            let [l, h] = scenario.bounds.get(n).or_else(|| scenario.bounds.get(kind)).copied().unwrap_or([0.0, scenario.t_max]);
-            if !(l.is_finite() && h.is_finite() && l < h) {
-                return Err(ScenarioError::Format { path: "scenario".into(), message: format!("bounds of `{n}` must be finite with lower < upper, not [{l}, {h}]") });
-            }
-            space.template.push(l);
-            space.free.push(i);
-            space.lower.push(l);
-            space.upper.push(h);
-        }
-        if space.free.is_empty() {
-            return Err(ScenarioError::Format { path: "scenario".into(), message: "every control is fixed: nothing to search".into() });
-        }
-        Ok(space)
+    /// The controls its searches vary: [`Scenario::bounds`] (without an
+    /// entry, `[0, t_max]`) and [`Scenario::fixed`].
+    pub fn search_space(&self, info: &gsim_system::ModelInfo) -> Result<SearchSpace, ControlError> {
+        SearchSpace::new(info, &self.bounds, &self.fixed, self.t_max)
     }
-
-    /// Number of free controls.
-    pub fn dimension(&self) -> usize {
-        self.free.len()
-    }
-
-    /// Lower and upper bounds of the free controls.
-    pub fn bounds(&self) -> (&[f64], &[f64]) {
-        (&self.lower, &self.upper)
-    }
-
-    /// The full control vector of a vector of free controls.
-    pub fn expand(&self, free: &[f64]) -> Vec<f64> {
-        assert_eq!(free.len(), self.free.len(), "one value per free control");
-        let mut full = self.template.clone();
-        for (&i, &v) in self.free.iter().zip(free) {
-            full[i] = v;
-        }
-        full
-    }
-
-    /// The free controls of a full control vector (the fixed ones dropped).
-    pub fn restrict(&self, full: &[f64]) -> Vec<f64> {
-        assert_eq!(full.len(), self.template.len(), "one value per control");
-        self.free.iter().map(|&i| full[i]).collect()
-    }
-}
-
-/// A control vector from named values; every control must be given.
-pub fn control_vector(info: &gsim_system::ModelInfo, named: &BTreeMap<String, f64>) -> Result<Vec<f64>, String> {
-    let names = control_names(info);
-    for k in named.keys() {
-        if !names.contains(k) {
-            return Err(format!("unknown control `{k}` (the controls are {})", names.join(", ")));
-        }
-    }
-    names
-        .iter()
-        .map(|n| named.get(n).copied().ok_or_else(|| format!("missing control `{n}`")))
-        .collect()
 }

@@ -1,6 +1,6 @@
-//! `gsim reproduce`: the experiments of the thesis's chapter 3 on the
-//! reference model, written as a report (`REPORT.md`), one CSV per
-//! experiment and plots, each number beside the thesis's.
+//! The experiments of the thesis's chapter 3 (`gsim reproduce`), written as a
+//! report (`REPORT.md`), one CSV per experiment and plots, each number beside
+//! the thesis's.
 //!
 //! - Table 3.1.2.1: the nine optimised swings (three golfers, three flexible
 //!   clubs) and their shaft-bending measures;
@@ -16,21 +16,20 @@
 //! - and, ours, how close the clubhead can come to the ball at all, pose by
 //!   pose, at the torso angle of each impact.
 //!
-//! `--quick` uses the shipped controls (seconds); without it every swing is
-//! optimised afresh with `gsim optimize`'s search and seed (minutes).
+//! `quick` uses the shipped controls (seconds); without it every swing is
+//! optimised afresh with [`search`]'s policy and seed (minutes).
 
-use crate::Reported;
-use crate::optimize::{SearchMethod, search};
-use crate::swing::{Pick, Setup, Simulated, controls, setup, simulate};
-use serde_json::{Map, Value, json};
-use sim_runtime::metrics::SwingMetrics;
-use sim_runtime::objective::Objective;
-use sim_runtime::replay::{ClubReplay, GripLoads, ReplayRow};
-use sim_runtime::report::write_line_plot;
-use sim_runtime::scenario::control_names;
-use sim_runtime::swing::{Method, Swing, SwingOptions};
+use crate::metrics::SwingMetrics;
+use crate::objective::Objective;
+use crate::replay::{ClubReplay, GripLoads, ReplayRow};
+use crate::report::write_line_plot;
+use crate::search::{SearchConfig, search};
+use crate::study::{Setup, Simulated, Study, StudyError};
+use serde_json::{Map, Value};
+use sim_runtime::controls::control_names;
+use sim_runtime::drive::{Drive, DriveOptions, Method};
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The thesis's golfers and flexible clubs, in its tables' order, and the
 /// rigid club of Table 3.2.1.1: names of the reference scenario.
@@ -98,15 +97,16 @@ const BALL_DISTANCE: &str = "BALLDIST";
 /// Closer than this, the clubhead reaches the ball's centre (m).
 const REACHED: f64 = 1e-3;
 
-/// What `reproduce` was asked to do.
-pub(crate) struct Request<'a> {
-    pub(crate) quick: bool,
-    pub(crate) out: &'a Path,
-    /// The scenario file; `None`: the bundled reference scenario.
-    pub(crate) scenario: Option<&'a Path>,
-    pub(crate) method: SearchMethod,
-    pub(crate) seed: u64,
-    pub(crate) budget: Option<u64>,
+/// What `reproduce` is asked to do.
+#[derive(Clone, Debug, Default)]
+pub struct ReproduceConfig {
+    /// Use the shipped controls instead of optimising every swing afresh.
+    pub quick: bool,
+    /// Folder of the report.
+    pub out: PathBuf,
+    /// How swings are optimised when not `quick` (checkpoint, resume and
+    /// start are not used).
+    pub search: SearchConfig,
 }
 
 /// One golfer with one club: its setup, controls and recorded swing.
@@ -136,25 +136,42 @@ impl Swings {
     }
 }
 
-fn err(e: impl std::fmt::Display) -> Reported {
-    Reported(format!("error: {e}"))
+fn err(e: impl std::fmt::Display) -> StudyError {
+    StudyError::Experiment(e.to_string())
 }
 
-/// Runs `gsim reproduce`.
-pub(crate) fn run(r: &Request<'_>) -> Result<(), Reported> {
-    let out = r.out;
-    std::fs::create_dir_all(out).map_err(|e| err(format!("cannot create {}: {e}", out.display())))?;
+/// Runs the experiments on the study's swings and writes `REPORT.md`, the
+/// CSV files and plots into `config.out`; `log` hears what is being
+/// optimised. Experiments whose quantities the model lacks are reported as
+/// not applicable, so any model that keeps the reference model's names
+/// (golfer6 plus a trail arm, say) gets the experiments that apply. Returns
+/// the report's path.
+pub fn reproduce(study: &Study, config: &ReproduceConfig, log: &mut dyn FnMut(&str)) -> Result<PathBuf, StudyError> {
+    let out = config.out.as_path();
+    std::fs::create_dir_all(out).map_err(|e| StudyError::io("create", out, e))?;
+    let scenario = study.scenario();
+    for (what, names, have) in [("golfers", &GOLFERS, scenario.golfers.keys().cloned().collect::<Vec<_>>()), ("clubs", &CLUBS, scenario.clubs.keys().cloned().collect())] {
+        if let Some(missing) = names.iter().find(|n| !have.iter().any(|h| h == *n)) {
+            return Err(err(format!(
+                "the chapter-3 experiments need the reference scenario's {what} {} (the scenario has {}; `{missing}` is missing)",
+                names.join(", "),
+                have.join(", ")
+            )));
+        }
+    }
+    let with_rigid = scenario.clubs.contains_key(RIGID);
     let mut pairings = Vec::new();
     for golfer in GOLFERS {
-        for club in CLUBS.iter().chain([&RIGID]) {
-            let s = setup(Pick { scenario: r.scenario, golfer: Some(golfer), club: Some(club) })?;
-            let controls = if r.quick {
-                controls(&s, None)?
+        for club in CLUBS.iter().chain(with_rigid.then_some(&RIGID)) {
+            let s = study.setup(Some(golfer), Some(club))?;
+            let controls = if config.quick {
+                s.shipped_controls()?
             } else {
-                eprintln!("optimising golfer {golfer} with club {club} ({}, seed {})", r.method.name(), r.seed);
-                search(&s, r.method, r.seed, r.budget, None, false, None, false)?.controls
+                log(&format!("optimising golfer {golfer} with club {club} ({}, seed {})", config.search.method.name(), config.search.seed));
+                let search_config = SearchConfig { checkpoint: None, resume: false, start: None, ..config.search.clone() };
+                search(&s, &search_config, None)?.controls
             };
-            let sim = simulate(&s, &controls, Method::DEFAULT)?;
+            let sim = s.simulate(&controls, Method::DEFAULT)?;
             pairings.push(Pairing { setup: s, controls, sim });
         }
     }
@@ -162,53 +179,64 @@ pub(crate) fn run(r: &Request<'_>) -> Result<(), Reported> {
 
     let mut report = String::new();
     writeln!(report, "# The thesis's chapter 3, reproduced\n").unwrap();
-    let scenario_file = r.scenario.map_or_else(|| "models/golfer6.swing.json".to_string(), |p| p.display().to_string());
-    let how = if r.quick {
+    let scenario_file = study.label();
+    let how = if config.quick {
         format!("the shipped controls of `{scenario_file}` (`gsim reproduce --quick`)")
     } else {
-        let budget = r.budget.map_or_else(String::new, |b| format!(" --budget {b}"));
-        format!("controls optimised here for every golfer and club (`gsim reproduce --method {} --seed {}{budget}`)", r.method.name(), r.seed)
+        let budget = config.search.budget.map_or_else(String::new, |b| format!(" --budget {b}"));
+        format!(
+            "controls optimised here for every golfer and club (`gsim reproduce --method {} --seed {}{budget}`)",
+            config.search.method.name(),
+            config.search.seed
+        )
     };
+    let model = swings.0[0].setup.info().name.clone();
     writeln!(
         report,
-        "Model `{}`, scenario `{scenario_file}`; {how}. Every number is ours, with the thesis's in brackets. \
+        "Model `{model}` ({}), scenario `{scenario_file}`; {how}. Every number is ours, with the thesis's in brackets. \
         Each section has its CSV beside this file.\n",
-        swings.0[0].setup.scenario.model
+        swings.0[0].setup.model.backend.name()
     )
     .unwrap();
-    let fixed: Vec<String> = swings.0[0].setup.scenario.fixed.iter().map(|(k, v)| format!("{k} = {v} s")).collect();
+    let fixed: Vec<String> = scenario.fixed.iter().map(|(k, v)| format!("{k} = {v} s")).collect();
     if !fixed.is_empty() {
         writeln!(report, "Fixed controls (§3.1.1): {}; the others are searched.\n", fixed.join(", ")).unwrap();
     }
 
     table_3_1_2_1(&mut report, out, &swings)?;
-    table_3_2_1_1(&mut report, out, &swings)?;
+    if with_rigid {
+        table_3_2_1_1(&mut report, out, &swings)?;
+    } else {
+        not_applicable(&mut report, "Table 3.2.1.1: rigid club against the fastest flexible club", &format!("the scenario has no `{RIGID}` club"));
+    }
     stiffness_sweep(&mut report, out, &swings)?;
     com_position(&mut report, out, swings.get(MEDIUM, REGULAR))?;
     timing(&mut report, swings.get(MEDIUM, REGULAR));
-    radial_force(&mut report, out, swings.get(MEDIUM, REGULAR))?;
+    radial_force(&mut report, out, study, swings.get(MEDIUM, REGULAR))?;
     ball_reach(&mut report, out, &swings)?;
     writeln!(report, "## Not reproduced\n").unwrap();
     writeln!(report, "- §3.3's live golfers (high-speed video).").unwrap();
 
     let mut all = Map::new();
     for p in &swings.0 {
-        let names = control_names(p.setup.system.info());
-        let c: Map<String, Value> = names.iter().zip(&p.controls).map(|(n, v)| (n.clone(), json!(v))).collect();
-        all.insert(format!("{}/{}", p.setup.golfer, p.setup.club), Value::Object(c));
+        all.insert(format!("{}/{}", p.setup.golfer, p.setup.club), p.setup.controls_json(&p.controls));
     }
     write(out, "controls.json", &(serde_json::to_string_pretty(&Value::Object(all)).expect("serializes") + "\n"))?;
     write(out, "REPORT.md", &report)?;
-    println!("wrote {}/REPORT.md, its CSV files and plots", out.display());
-    Ok(())
+    Ok(out.join("REPORT.md"))
 }
 
-fn write(dir: &Path, name: &str, text: &str) -> Result<(), Reported> {
+/// A section whose experiment the model cannot run.
+fn not_applicable(report: &mut String, title: &str, why: &str) {
+    writeln!(report, "## {title}\n\nNot applicable to this model: {why}.\n").unwrap();
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> Result<(), StudyError> {
     let path = dir.join(name);
-    std::fs::write(&path, text).map_err(|e| err(format!("cannot write {}: {e}", path.display())))
+    std::fs::write(&path, text).map_err(|e| StudyError::io("write", &path, e))
 }
 
-fn table_3_1_2_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(), Reported> {
+fn table_3_1_2_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(), StudyError> {
     writeln!(report, "## Table 3.1.2.1: shaft bending of the nine optimised swings\n").unwrap();
     let combos: Vec<(&str, &str)> = GOLFERS.iter().flat_map(|g| CLUBS.iter().map(move |c| (*g, *c))).collect();
     writeln!(report, "| quantity | {} |", combos.iter().map(|(g, c)| format!("{g}/{c}")).collect::<Vec<_>>().join(" | ")).unwrap();
@@ -251,7 +279,7 @@ fn spread(v: &[f64]) -> f64 {
     v.iter().copied().fold(f64::NEG_INFINITY, f64::max) - v.iter().copied().fold(f64::INFINITY, f64::min)
 }
 
-fn table_3_2_1_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(), Reported> {
+fn table_3_2_1_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(), StudyError> {
     writeln!(report, "## Table 3.2.1.1: rigid club against the fastest flexible club\n").unwrap();
     writeln!(report, "| golfer | rigid (m/s) | fastest flexible club | its speed (m/s) | difference (m/s) | its kick velocity (m/s) |").unwrap();
     writeln!(report, "| --- | --- | --- | --- | --- | --- |").unwrap();
@@ -275,7 +303,13 @@ fn table_3_2_1_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(),
 
 /// §3.1.3: each golfer's Club-Regular controls with every stiffness constant
 /// of Club-Regular's parameter set scaled together.
-fn stiffness_sweep(report: &mut String, out: &Path, swings: &Swings) -> Result<(), Reported> {
+fn stiffness_sweep(report: &mut String, out: &Path, swings: &Swings) -> Result<(), StudyError> {
+    let title = "§3.1.3: one swing, shaft stiffness from 50 to 150 % of Club-Regular's";
+    let s = &swings.get(MEDIUM, REGULAR).setup;
+    if s.scenario.club_parameter_set(s.info(), REGULAR)?.values.is_empty() {
+        not_applicable(report, title, &format!("club `{REGULAR}`'s parameter set sets no constant to scale"));
+        return Ok(());
+    }
     writeln!(report, "## §3.1.3: one swing, shaft stiffness from 50 to 150 % of Club-Regular's\n").unwrap();
     writeln!(report, "Each golfer's Club-Regular swing replayed with every stiffness scaled (Figs 3.1.3.1–3).\n").unwrap();
     writeln!(report, "| golfer | speed at 50 % (m/s) | at 100 % | at 150 % | stiffness of the best objective (%) |").unwrap();
@@ -284,8 +318,8 @@ fn stiffness_sweep(report: &mut String, out: &Path, swings: &Swings) -> Result<(
     for g in GOLFERS {
         let p = swings.get(g, REGULAR);
         let s = &p.setup;
-        let info = s.system.info();
-        let set = s.scenario.club_parameter_set(info, REGULAR).map_err(err)?;
+        let info = s.info();
+        let set = s.scenario.club_parameter_set(info, REGULAR)?;
         let mut speed = Vec::new();
         let mut objective = Vec::new();
         for pct in STIFFNESS_PERCENT {
@@ -293,10 +327,10 @@ fn stiffness_sweep(report: &mut String, out: &Path, swings: &Swings) -> Result<(
             for &(k, v) in &set.values {
                 constants[k] = v * f64::from(pct) / 100.0;
             }
-            let swing = Swing::new(s.system, &s.scenario, constants).map_err(err)?;
-            let obj = Objective::new(swing, &s.scenario).map_err(err)?;
+            let drive = Drive::new(s.system(), &s.scenario.rules(), constants)?;
+            let obj = Objective::new(drive, &s.scenario)?;
             // A stiffness whose swing fails to integrate has no point on the curve.
-            if let Ok(e) = obj.evaluate(&p.controls, &SwingOptions::default()) {
+            if let Ok(e) = obj.evaluate(&p.controls, &DriveOptions::default()) {
                 let x = f64::from(pct);
                 speed.push((x, e.speed));
                 objective.push((x, e.objective));
@@ -323,13 +357,23 @@ fn stiffness_sweep(report: &mut String, out: &Path, swings: &Swings) -> Result<(
 
 /// §3.2.2: Golfer-Medium's Club-Regular swing with the last club segment's
 /// centre of mass normal, in line with the shaft and reversed, one axis at a time.
-fn com_position(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Reported> {
+fn com_position(report: &mut String, out: &Path, p: &Pairing) -> Result<(), StudyError> {
+    let info = p.setup.info();
+    let metrics = &p.setup.scenario.metrics;
+    let missing: Vec<String> = [COM_TOE.0, COM_LEAD.0]
+        .into_iter()
+        .filter(|c| info.constant(c).is_none())
+        .map(|c| format!("constant `{c}`"))
+        .chain([&metrics.droop, &metrics.lead].into_iter().filter(|o| info.output(o).is_none()).map(|o| format!("output `{o}`")))
+        .collect();
+    if !missing.is_empty() {
+        not_applicable(report, "§3.2.2: the clubhead's centre of mass moved", &format!("the model has no {}", missing.join(", ")));
+        return Ok(());
+    }
     writeln!(report, "## §3.2.2: the clubhead's centre of mass moved (Golfer-{MEDIUM}, Club-{REGULAR})\n").unwrap();
     writeln!(report, "| offset moved | deflection at impact (cm) | normal | in-line | reversed |").unwrap();
     writeln!(report, "| --- | --- | --- | --- | --- |").unwrap();
     let mut csv = String::from("constant,condition,value_m,lead_cm,toe_down_cm,thesis_cm\n");
-    let info = p.setup.system.info();
-    let metrics = &p.setup.scenario.metrics;
     for ((constant, thesis), (key, label, output)) in [COM_TOE, COM_LEAD].into_iter().zip([
         ("toe_down_cm", "toe-up (+) / toe-down (-)", &metrics.droop),
         ("lead_cm", "lead (+) / lag (-)", &metrics.lead),
@@ -341,7 +385,7 @@ fn com_position(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Repo
         for ((condition, factor), t) in COM_CONDITIONS.into_iter().zip(thesis) {
             let mut s = p.setup.clone();
             s.constants[k] *= factor;
-            let sim = simulate(&s, &p.controls, Method::DEFAULT)?;
+            let sim = s.simulate(&p.controls, Method::DEFAULT)?;
             let ours = metric(&sim.metrics, key);
             cells.push(format!("{ours:.2} ({t:.2})"));
             writeln!(csv, "{constant},{condition},{},{},{},{t}", s.constants[k], sim.metrics.lead_cm, sim.metrics.toe_down_cm).unwrap();
@@ -357,7 +401,7 @@ fn com_position(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Repo
 /// §3.1.1, §3.2.3, §3.3.1.3 for Golfer-Medium with Club-Regular.
 fn timing(report: &mut String, p: &Pairing) {
     let m = &p.sim.metrics;
-    let info = p.setup.system.info();
+    let info = p.setup.info();
     writeln!(report, "## §3.1.1, §3.2.3, §3.3.1.3: Golfer-{MEDIUM} with Club-{REGULAR}\n").unwrap();
     let controls: Vec<String> = control_names(info).iter().zip(&p.controls).map(|(n, v)| format!("{n} {v:.4}")).collect();
     writeln!(report, "- Controls (s): {}.", controls.join(", ")).unwrap();
@@ -383,17 +427,18 @@ fn timing(report: &mut String, p: &Pairing) {
 /// §3.2.3 (Figs 3.2.3.1–2): the club alone, driven by the grip loads of
 /// Golfer-Medium's Club-Regular swing — all of them, all but the radial
 /// force, the radial force alone — as the scenario's club replay says.
-fn radial_force(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Reported> {
+fn radial_force(report: &mut String, out: &Path, study: &Study, p: &Pairing) -> Result<(), StudyError> {
     writeln!(report, "## §3.2.3: the radial grip force removed and isolated (Golfer-{MEDIUM}, Club-{REGULAR})\n").unwrap();
     let scenario = &p.setup.scenario;
     let Some(spec) = &scenario.club_replay else {
         writeln!(report, "The scenario names no club model to replay the grip loads with (`club_replay`).\n").unwrap();
         return Ok(());
     };
-    let club = models::find(Path::new(&spec.model)).ok_or_else(|| err(format!("the club replay's model `{}` is not bundled", spec.model)))?.system;
-    let constants = scenario.club_constants(club.info(), &p.setup.club).map_err(err)?;
-    let sim = simulate(&p.setup, &p.controls, REPLAY_RECORDING)?;
-    let replay = ClubReplay::new(club, constants, spec, p.setup.system.info(), &sim.rows).map_err(err)?;
+    let club_model = study.model(&spec.model)?;
+    let club = &*club_model.system;
+    let constants = scenario.club_constants(club.info(), &p.setup.club)?;
+    let sim = p.setup.simulate(&p.controls, REPLAY_RECORDING)?;
+    let replay = ClubReplay::new(club, constants, spec, p.setup.info(), &sim.rows).map_err(err)?;
     let info = club.info();
     let metrics = &scenario.metrics;
     let output = |name: &str| info.output(name).ok_or_else(|| err(format!("the club model `{}` has no output `{name}`", info.name)));
@@ -406,7 +451,7 @@ fn radial_force(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Repo
     )
     .unwrap();
     let radial = replay.radial();
-    let at_impact = |loads: GripLoads<'_>, label: &str| -> Result<Vec<ReplayRow>, Reported> {
+    let at_impact = |loads: GripLoads<'_>, label: &str| -> Result<Vec<ReplayRow>, StudyError> {
         replay.run(loads, REPLAY_RTOL, REPLAY_ATOL).map_err(|e| err(format!("the club replay ({label}) failed: {e}")))
     };
     let cells = |r: &ReplayRow| (100.0 * r.outputs[lead], 100.0 * r.outputs[toe], r.outputs[speed]);
@@ -462,7 +507,7 @@ fn radial_force(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Repo
     writeln!(report, "| load | lead without it (cm) | lead with it alone (cm) | toe without it (cm) | toe with it alone (cm) |").unwrap();
     writeln!(report, "| --- | --- | --- | --- | --- |").unwrap();
     report.push_str(&per_load);
-    let swing_lead = 100.0 * sim.rows.last().expect("recorded").outputs[p.setup.system.info().output(&metrics.lead).expect("measured")];
+    let swing_lead = 100.0 * sim.rows.last().expect("recorded").outputs[p.setup.info().output(&metrics.lead).expect("measured")];
     writeln!(
         report,
         "\nThe swing itself: lead {swing_lead:.4} cm at impact ({} recorded steps, DOPRI5). CSV: `radial_force.csv`, `grip_loads.csv`; plots \
@@ -479,9 +524,15 @@ fn radial_force(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Repo
 /// Where the ball can be reached: at the torso angle of each impact, the
 /// closest the clubhead comes to the ball over every arm and wrist angle with
 /// the shaft straight; and the largest torso angle at which it reaches it.
-fn ball_reach(report: &mut String, out: &Path, swings: &Swings) -> Result<(), Reported> {
+fn ball_reach(report: &mut String, out: &Path, swings: &Swings) -> Result<(), StudyError> {
     let p = swings.get(MEDIUM, REGULAR);
-    let reach = Reach::new(&p.setup)?;
+    let reach = match Reach::new(&p.setup) {
+        Ok(r) => r,
+        Err(e) => {
+            not_applicable(report, "Reaching the ball (ours)", &e.to_string());
+            return Ok(());
+        }
+    };
     writeln!(report, "## Reaching the ball (ours)\n").unwrap();
     writeln!(
         report,
@@ -494,14 +545,14 @@ fn ball_reach(report: &mut String, out: &Path, swings: &Swings) -> Result<(), Re
     let mut csv = String::from("golfer,club,qa3_at_impact_deg,closest_possible_cm,miss_cm\n");
     let qa3 = reach.pose[0];
     for q in &swings.0 {
-        let Some(impact) = q.sim.eval.result.impact.as_ref() else { continue };
+        let Some(impact) = q.sim.eval.result.stop.as_ref() else { continue };
         let angle = impact.y[qa3];
         let closest = reach.closest(angle).0;
         let miss = q.metric("miss_distance_cm");
         writeln!(report, "| {}/{} | {:.1} | {:.1} | {miss:.1} |", q.setup.golfer, q.setup.club, angle.to_degrees(), 100.0 * closest).unwrap();
         writeln!(csv, "{},{},{},{},{miss}", q.setup.golfer, q.setup.club, angle.to_degrees(), 100.0 * closest).unwrap();
     }
-    let start = p.setup.system.info().initial_q[qa3];
+    let start = p.setup.info().initial_q[qa3];
     match reach.last_reaching_angle(start) {
         Some((limit, pose)) => writeln!(
             report,
@@ -530,8 +581,8 @@ struct Reach<'a> {
 }
 
 impl<'a> Reach<'a> {
-    fn new(s: &'a Setup) -> Result<Reach<'a>, Reported> {
-        let info = s.system.info();
+    fn new(s: &'a Setup) -> Result<Reach<'a>, StudyError> {
+        let info = s.info();
         let mut pose = [0; 4];
         for (i, name) in POSE.iter().enumerate() {
             pose[i] = info.coordinates.iter().position(|c| c == name).ok_or_else(|| err(format!("model `{}` has no coordinate `{name}`", info.name)))?;
@@ -540,7 +591,7 @@ impl<'a> Reach<'a> {
         let mut x = vec![0.0; info.n_inputs()];
         let c0 = info.constants_offset();
         x[c0..c0 + s.constants.len()].copy_from_slice(&s.constants);
-        Ok(Reach { system: s.system, x, pose, distance })
+        Ok(Reach { system: s.system(), x, pose, distance })
     }
 
     fn distance(&self, x: &mut [f64], scratch: &mut gsim_system::Scratch, kin: &mut [f64], angles: &[f64; 4]) -> f64 {
@@ -625,7 +676,7 @@ mod tests {
     use super::*;
 
     fn reach_of_medium() -> Setup {
-        setup(Pick { scenario: None, golfer: Some(MEDIUM), club: Some(REGULAR) }).expect("the bundled scenario")
+        Study::reference(&gsim_load::LoadOptions::default()).and_then(|s| s.setup(Some(MEDIUM), Some(REGULAR))).expect("the bundled scenario")
     }
 
     #[test]

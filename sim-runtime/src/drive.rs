@@ -1,43 +1,46 @@
-//! One downswing of any model: muscles drive their inputs, locks are released
-//! when their muscles can take over, the variant follows the locks still held,
-//! and the swing ends at impact.
+//! A model driven by its actuators, for any model: muscles drive their
+//! inputs on their activation windows, locks are released when their muscles
+//! can take over, the variant follows the locks still held, and a terminal
+//! event (a golf swing's impact) ends the run.
 //!
-//! **The switching rule** (MUSCLE's `SW` logic, generalised). The swing starts
-//! in the model's initial variant (golfer6: EQNS5, shoulder and wrist locked).
+//! **The switching rule** (MUSCLE's `SW` logic, generalised). A run starts in
+//! the model's initial variant (golfer6: EQNS5, shoulder and wrist locked).
 //! While a lock is held, its input (a joint torque) is an unknown solved so
 //! that the lock holds: the *holding torque* `τ`. Its actuator offers the
 //! torque `T` it could apply at this time and joint velocity. The lock is
 //! released when the actuator can supply the holding torque,
 //! `direction · (T - τ) ≥ 0` (shoulder: `TAB3M ≥ TAB3`; wrist: `TBC3M > TBC3`;
-//! arm rotation, pushing negative: `TAB1M < TAB1`), subject to its rule in the
-//! scenario: not before a time (the wrist: `t > 0.1`), and either never before
-//! its actuator's onset (the shoulder's `-1e9` sentinel) or comparing with a
-//! zero torque (the wrist's `TBC3M = 0`). Actuators listed in
-//! `release_all_at_onset` release, at their onset, every lock held by an
-//! actuator's input (MUSCLE: the arm-rotation torque switches `SW` to 1,
-//! freeing shoulder, arm rotation and wrist); locks held by other inputs,
-//! such as a rigid club's shaft locks, are never released. Released locks
-//! stay released; the variant is the one declared with exactly the locks
-//! still held or, if there is none, the largest declared with only some of
-//! them, whose other locks are released with it (MUSCLE: the wrist's release
-//! from EQNS5 goes to EQNS1, freeing the shoulder). At a release located as
-//! an event the muscle torque equals the holding torque, so the motion is
-//! continuous; locks released with it, or all at once, may see their torque
-//! jump, as in the thesis.
+//! arm rotation, pushing negative: `TAB1M < TAB1`), subject to its
+//! [`ReleaseRule`]: not before a time (the wrist: `t > 0.1`), and either never
+//! before its actuator's onset (the shoulder's `-1e9` sentinel) or comparing
+//! with a zero torque (the wrist's `TBC3M = 0`). Actuators listed in
+//! [`DriveRules::release_all_at_onset`] release, at their onset, every lock
+//! held by an actuator's input (MUSCLE: the arm-rotation torque switches `SW`
+//! to 1, freeing shoulder, arm rotation and wrist); locks held by other
+//! inputs, such as a rigid club's shaft locks, are never released. Released
+//! locks stay released; the variant is the one declared with exactly the
+//! locks still held or, if there is none, the largest declared with only
+//! some of them, whose other locks are released with it (MUSCLE: the wrist's
+//! release from EQNS5 goes to EQNS1, freeing the shoulder). At a release
+//! located as an event the muscle torque equals the holding torque, so the
+//! motion is continuous; locks released with it, or all at once, may see
+//! their torque jump, as in the thesis.
 //!
-//! **Events, located on dense output:** impact (the scenario's output crossing
-//! zero going up; golfer6: the clubhead reaching the ball's plane across the
-//! target line), lock releases (located exactly, where MUSCLE compared with
-//! the holding torque of the previous evaluation). Actuator onsets and stops,
-//! release times and `t_max` are breakpoints where the integration restarts,
-//! so no derivative is discontinuous inside a step.
+//! **Events, located on dense output:** the stop event (a kinematic output
+//! crossing zero going up; golfer6's impact: the clubhead reaching the ball's
+//! plane across the target line), lock releases (located exactly, where
+//! MUSCLE compared with the holding torque of the previous evaluation).
+//! Actuator onsets and stops, release times and `t_max` are breakpoints where
+//! the integration restarts, so no derivative is discontinuous inside a step.
 
 use crate::integrate::{
     Direction, DormandPrince54, DormandPrinceOptions, Event, Integrator, IntegrationError, KuttaMerson, OdeSystem,
     RhsError, Ros34Pw2, Ros34Pw2Options, StopReason,
 };
 use crate::muscle::{Eccentric, Muscle, Window};
-use crate::scenario::{BeforeOnset, ReleaseRule, Scenario, ScenarioError, control_names};
+use crate::controls::control_names;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use gsim_system::{ModelInfo, Scratch, System};
 
 /// Integration method and tolerances.
@@ -87,9 +90,52 @@ impl Default for Method {
     }
 }
 
-/// Options of one simulation.
+/// How a held lock may be released (see the module docs).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReleaseRule {
+    /// Before the actuator's onset: `never` release (the shoulder: MUSCLE's
+    /// `TAB3M = -1e9` sentinel), or compare with a zero torque (the wrist:
+    /// `TBC3M = 0`).
+    #[serde(default)]
+    pub before_onset: BeforeOnset,
+    /// No release before this time (s; the wrist: `T .GT. .1`).
+    #[serde(default)]
+    pub not_before: f64,
+}
+
+/// What a lock's actuator offers before its onset.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BeforeOnset {
+    /// Nothing: the lock holds until the actuator is on.
+    #[default]
+    Never,
+    /// A zero torque, compared with the holding torque like any other.
+    Zero,
+}
+
+/// The rules of a driven run, by the model's names: when it stops, how its
+/// locks let go, how its muscles read the force–velocity relation. A golf
+/// scenario is one source of them; any driven model can state its own.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct DriveRules {
+    /// Latest time (s): the run ends here if the stop event has not fired.
+    pub t_max: f64,
+    /// A kinematic output whose upward zero crossing ends the run (golfer6:
+    /// `BALLX`, impact); `None`: run to `t_max`.
+    pub stop: Option<String>,
+    /// Lock name → release rule; locks not listed are never released.
+    pub release: BTreeMap<String, ReleaseRule>,
+    /// Actuators whose onset releases every lock held by an actuator's input.
+    pub release_all_at_onset: Vec<String>,
+    /// Reading of the force–velocity relation when lengthening.
+    pub eccentric: Eccentric,
+}
+
+/// Options of one run.
 #[derive(Clone, Debug, Default)]
-pub struct SwingOptions {
+pub struct DriveOptions {
     /// Integrator.
     pub method: Method,
     /// Keep every accepted step (for reports and plots).
@@ -107,25 +153,25 @@ pub struct Sample {
     pub variant: usize,
 }
 
-/// The state at impact.
+/// The state where the stop event fired (a swing's impact).
 #[derive(Clone, Debug, PartialEq)]
-pub struct Impact {
-    /// Time of impact.
+pub struct StopState {
+    /// Time.
     pub t: f64,
-    /// `[q, u]` at impact.
+    /// `[q, u]`.
     pub y: Vec<f64>,
-    /// Variant at impact.
+    /// Variant in force.
     pub variant: usize,
-    /// Kinematic outputs at impact.
+    /// Kinematic outputs there.
     pub kinematic: Vec<f64>,
 }
 
-/// What a simulation produced.
+/// What a run produced.
 #[derive(Clone, Debug, PartialEq)]
-pub struct SwingResult {
-    /// The impact, if the clubhead reached the ball before `t_max`.
-    pub impact: Option<Impact>,
-    /// Time the simulation stopped.
+pub struct DriveResult {
+    /// Where the stop event fired, if it did before `t_max`.
+    pub stop: Option<StopState>,
+    /// Time the run ended.
     pub t_end: f64,
     /// `(time, variant)` of every variant entered, the first at t = 0.
     pub phases: Vec<(f64, usize)>,
@@ -135,13 +181,23 @@ pub struct SwingResult {
     pub steps: usize,
     /// Right-hand-side evaluations.
     pub rhs_evals: usize,
-    /// Per watched range (see [`Swing::watch`]): smallest and largest value over the swing.
+    /// Per watched range (see [`Drive::watch`]): smallest and largest value over the run.
     pub ranges: Vec<(f64, f64)>,
 }
 
-/// Why a swing could not be simulated.
+/// Why a run could not be set up or simulated.
 #[derive(Debug, thiserror::Error)]
-pub enum SimError {
+pub enum DriveError {
+    /// A name in the rules that the model does not have.
+    #[error("model `{model}` has no {what} `{name}`")]
+    Unknown {
+        /// The model.
+        model: String,
+        /// What kind of name.
+        what: &'static str,
+        /// The name.
+        name: String,
+    },
     /// The integrator failed (step-size underflow, non-finite state...).
     #[error("integration failed at t = {t:.6} s: {message}")]
     Integration {
@@ -163,8 +219,9 @@ pub enum SimError {
     Controls(String),
 }
 
-/// A model prepared for swings with fixed constants (one golfer and club).
-pub struct Swing<'a> {
+/// A model prepared for driven runs with fixed constants (one golfer and
+/// club, say).
+pub struct Drive<'a> {
     system: &'a dyn System,
     info: &'a ModelInfo,
     constants: Vec<f64>,
@@ -173,17 +230,20 @@ pub struct Swing<'a> {
     release: Vec<Option<ReleaseRule>>,
     release_all: Vec<usize>,
     eccentric: Eccentric,
-    impact: usize,
+    stop: Option<usize>,
     t_max: f64,
     ranges: Vec<Vec<(usize, f64)>>,
 }
 
-impl<'a> Swing<'a> {
-    /// Prepares `system` with the constant vector `constants` for the
-    /// scenario's rules.
-    pub fn new(system: &'a dyn System, scenario: &Scenario, constants: Vec<f64>) -> Result<Swing<'a>, ScenarioError> {
+impl<'a> Drive<'a> {
+    /// Prepares `system` with the constant vector `constants` for `rules`;
+    /// every name in the rules must be the model's.
+    pub fn new(system: &'a dyn System, rules: &DriveRules, constants: Vec<f64>) -> Result<Drive<'a>, DriveError> {
         let info = system.info();
-        let unknown = |what: &'static str, name: &str| ScenarioError::Unknown { model: info.name.clone(), what, name: name.to_string() };
+        let unknown = |what: &'static str, name: &str| DriveError::Unknown { model: info.name.clone(), what, name: name.to_string() };
+        if constants.len() != info.constants.len() {
+            return Err(DriveError::Controls(format!("{} constants given, the model has {}", constants.len(), info.constants.len())));
+        }
         // Actuator parameters at these constants.
         let mut x = vec![0.0; info.n_inputs()];
         let c0 = info.constants_offset();
@@ -202,17 +262,23 @@ impl<'a> Swing<'a> {
             .collect();
         let lock_actuator = info.locks.iter().map(|l| info.actuators.iter().position(|a| a.input == l.held_by)).collect();
         let mut release = vec![None; info.locks.len()];
-        for (name, rule) in &scenario.release {
+        for (name, rule) in &rules.release {
             let i = info.locks.iter().position(|l| &l.name == name).ok_or_else(|| unknown("lock", name))?;
             release[i] = Some(rule.clone());
         }
-        let release_all = scenario
+        let release_all = rules
             .release_all_at_onset
             .iter()
             .map(|n| info.actuators.iter().position(|a| &a.name == n).ok_or_else(|| unknown("actuator", n)))
             .collect::<Result<_, _>>()?;
-        let impact = info.kinematic_output(&scenario.impact).ok_or_else(|| unknown("kinematic output", &scenario.impact))?;
-        Ok(Swing {
+        let stop = match &rules.stop {
+            Some(name) => Some(info.kinematic_output(name).ok_or_else(|| unknown("kinematic output", name))?),
+            None => None,
+        };
+        if !(rules.t_max.is_finite() && rules.t_max > 0.0) {
+            return Err(DriveError::Controls(format!("t_max must be a time > 0 s, not {}", rules.t_max)));
+        }
+        Ok(Drive {
             system,
             info,
             constants,
@@ -220,9 +286,9 @@ impl<'a> Swing<'a> {
             lock_actuator,
             release,
             release_all,
-            eccentric: scenario.eccentric,
-            impact,
-            t_max: scenario.t_max,
+            eccentric: rules.eccentric,
+            stop,
+            t_max: rules.t_max,
             ranges: Vec::new(),
         })
     }
@@ -247,7 +313,7 @@ impl<'a> Swing<'a> {
         &self.muscles
     }
 
-    /// Also track the extremes of `Σ cᵢ yᵢ` over the swing (`(state index, c)`).
+    /// Also track the extremes of `Σ cᵢ yᵢ` over the run (`(state index, c)`).
     pub fn watch(&mut self, combination: Vec<(usize, f64)>) {
         self.ranges.push(combination);
     }
@@ -259,13 +325,13 @@ impl<'a> Swing<'a> {
 
     /// Activation windows per actuator from a control vector (see
     /// [`control_names`]).
-    pub fn windows(&self, controls: &[f64]) -> Result<Vec<Window>, SimError> {
+    pub fn windows(&self, controls: &[f64]) -> Result<Vec<Window>, DriveError> {
         let n = control_names(self.info).len();
         if controls.len() != n {
-            return Err(SimError::Controls(format!("{} controls given, the model has {n}", controls.len())));
+            return Err(DriveError::Controls(format!("{} controls given, the model has {n}", controls.len())));
         }
         if let Some(c) = controls.iter().find(|c| !c.is_finite()) {
-            return Err(SimError::Controls(format!("control {c} is not a finite time")));
+            return Err(DriveError::Controls(format!("control {c} is not a finite time")));
         }
         let mut k = 0;
         Ok(self
@@ -294,8 +360,8 @@ impl<'a> Swing<'a> {
         d.x
     }
 
-    /// Simulates one swing with the given controls.
-    pub fn run(&self, controls: &[f64], options: &SwingOptions) -> Result<SwingResult, SimError> {
+    /// Simulates one run with the given controls.
+    pub fn run(&self, controls: &[f64], options: &DriveOptions) -> Result<DriveResult, DriveError> {
         let windows = self.windows(controls)?;
         let info = self.info;
         let n = info.coordinates.len() + info.speeds.len();
@@ -304,8 +370,8 @@ impl<'a> Swing<'a> {
         let mut dyns = Dynamics::new(self, &windows, info.initial_variant);
         // Dependent speeds take their lock values.
         dyns.set_dependent_speeds(0.0, &mut y, &held);
-        let mut result = SwingResult {
-            impact: None,
+        let mut result = DriveResult {
+            stop: None,
             t_end: 0.0,
             phases: Vec::new(),
             trajectory: Vec::new(),
@@ -371,10 +437,10 @@ impl<'a> Swing<'a> {
             result.steps += steps - usize::from(start_sample);
             match stop {
                 StopReason::Event { index, t: te } => match kinds[index] {
-                    SegmentEvent::Impact => {
+                    SegmentEvent::Stop => {
                         let mut kin = vec![0.0; info.kinematic_outputs.len()];
                         dyns.kinematic(te, &y, &mut kin);
-                        result.impact = Some(Impact { t: te, y: y.clone(), variant, kinematic: kin });
+                        result.stop = Some(StopState { t: te, y: y.clone(), variant, kinematic: kin });
                         result.t_end = te;
                         break;
                     }
@@ -453,33 +519,36 @@ impl<'a> Swing<'a> {
         m.direction * (torque - tau)
     }
 
-    /// The segment's events: impact first, then one release per held lock
+    /// The segment's events: the stop event first, then one release per held lock
     /// with a rule, then the kinks of the active muscles' force–velocity
     /// factor (the velocity crossing zero when lengthening is isometric, and
     /// crossing `vmax` where the torque is cut off), where the integration
     /// restarts so that no step straddles a jump in the torque's derivative.
     fn events<'s>(&'s self, windows: &'s [Window], variant: usize, t: f64) -> (Vec<Event<'s, Dynamics<'s, 'a>>>, Vec<SegmentEvent>) {
-        let impact = self.impact;
-        let mut events = vec![
-            Event::new(move |d: &mut Dynamics<'s, 'a>, t: f64, y: &[f64]| {
-                let mut v = d.kin_buf();
-                d.kinematic(t, y, &mut v);
-                let g = v[impact];
-                d.kin = v;
-                g
-            })
-            .with_direction(Direction::Rising)
-            .with_terminal(true)
-            .with_tolerance(EVENT_TOLERANCE),
-        ];
-        let mut kinds = vec![SegmentEvent::Impact];
+        let mut events = Vec::new();
+        let mut kinds = Vec::new();
+        if let Some(stop) = self.stop {
+            events.push(
+                Event::new(move |d: &mut Dynamics<'s, 'a>, t: f64, y: &[f64]| {
+                    let mut v = d.kin_buf();
+                    d.kinematic(t, y, &mut v);
+                    let g = v[stop];
+                    d.kin = v;
+                    g
+                })
+                .with_direction(Direction::Rising)
+                .with_terminal(true)
+                .with_tolerance(EVENT_TOLERANCE),
+            );
+            kinds.push(SegmentEvent::Stop);
+        }
         for (k, &l) in self.info.variants[variant].locks.iter().enumerate() {
             if self.release[l].is_none() || self.lock_actuator[l].is_none() {
                 continue;
             }
             kinds.push(SegmentEvent::Release(l));
             events.push(
-                Event::new(move |d: &mut Dynamics<'s, 'a>, t: f64, y: &[f64]| d.swing.release_margin_event(d, windows, l, k, t, y))
+                Event::new(move |d: &mut Dynamics<'s, 'a>, t: f64, y: &[f64]| d.drive.release_margin_event(d, windows, l, k, t, y))
                     .with_direction(Direction::Rising)
                     .with_terminal(true)
                     .with_tolerance(EVENT_TOLERANCE),
@@ -522,7 +591,7 @@ impl<'a> Swing<'a> {
     /// other (golfer6 declares no "shoulder only" variant: releasing the
     /// wrist from EQNS5 frees the shoulder too, as MUSCLE's `SW = 1` does).
     /// Locks the chosen variant does not hold are released.
-    fn variant_for(&self, held: &mut [bool], t: f64) -> Result<usize, SimError> {
+    fn variant_for(&self, held: &mut [bool], t: f64) -> Result<usize, DriveError> {
         let info = self.info;
         let mut best: Option<(usize, usize)> = None;
         let mut tie = false;
@@ -548,11 +617,11 @@ impl<'a> Swing<'a> {
                 }
                 Ok(v)
             }
-            _ => Err(SimError::NoVariant { t, locks: locks() }),
+            _ => Err(DriveError::NoVariant { t, locks: locks() }),
         }
     }
 
-    fn integration_error(&self, e: IntegrationError) -> SimError {
+    fn integration_error(&self, e: IntegrationError) -> DriveError {
         let info = self.info;
         let name = |i: usize| {
             info.coordinates.iter().chain(&info.speeds).nth(i).cloned().unwrap_or_else(|| format!("state {i}"))
@@ -568,11 +637,11 @@ impl<'a> Swing<'a> {
         };
         let message = match &e {
             IntegrationError::NonFinite { index, quantity, .. } => {
-                format!("{quantity:?} of `{}` is not finite (singular equations, or a swing gone wild)", name(*index)).to_lowercase()
+                format!("{quantity:?} of `{}` is not finite (singular equations, or a motion gone wild)", name(*index)).to_lowercase()
             }
             other => other.to_string(),
         };
-        SimError::Integration { t, message }
+        DriveError::Integration { t, message }
     }
 }
 
@@ -582,8 +651,8 @@ pub const EVENT_TOLERANCE: f64 = 1e-10;
 /// What an event of a segment means.
 #[derive(Clone, Copy, Debug)]
 enum SegmentEvent {
-    /// The clubhead reaches the ball.
-    Impact,
+    /// The stop event (impact).
+    Stop,
     /// Lock `l` can be released.
     Release(usize),
     /// A muscle's force–velocity factor has a kink.
@@ -592,7 +661,7 @@ enum SegmentEvent {
 
 /// The model's equations in one variant with the muscles applied: the ODE.
 struct Dynamics<'s, 'a> {
-    swing: &'s Swing<'a>,
+    drive: &'s Drive<'a>,
     windows: &'s [Window],
     variant: usize,
     x: Vec<f64>,
@@ -614,18 +683,18 @@ struct Dynamics<'s, 'a> {
 }
 
 impl<'s, 'a> Dynamics<'s, 'a> {
-    fn new(swing: &'s Swing<'a>, windows: &'s [Window], variant: usize) -> Self {
-        let info = swing.info;
+    fn new(drive: &'s Drive<'a>, windows: &'s [Window], variant: usize) -> Self {
+        let info = drive.info;
         let mut x = vec![0.0; info.n_inputs()];
         let c0 = info.constants_offset();
-        x[c0..c0 + swing.constants.len()].copy_from_slice(&swing.constants);
+        x[c0..c0 + drive.constants.len()].copy_from_slice(&drive.constants);
         let longest = (0..info.variants.len()).map(|v| info.full_len(v)).max().unwrap_or(0);
         Dynamics {
-            swing,
+            drive,
             windows,
             variant,
             x,
-            scratch: Scratch::for_system(swing.system),
+            scratch: Scratch::for_system(drive.system),
             out: vec![0.0; longest],
             aux: vec![0.0; info.aux_layout().len],
             kin: vec![0.0; info.kinematic_outputs.len()],
@@ -648,7 +717,7 @@ impl<'s, 'a> Dynamics<'s, 'a> {
     fn muscle_torque(&self, a: usize, t: f64) -> f64 {
         let w = &self.windows[a];
         let on = self.segment_start.map_or_else(|| w.contains(t), |start| w.on_after(start));
-        self.swing.muscles[a].torque_if(on, w, t, self.aux[a], self.swing.eccentric)
+        self.drive.muscles[a].torque_if(on, w, t, self.aux[a], self.drive.eccentric)
     }
 
     fn kin_buf(&mut self) -> Vec<f64> {
@@ -657,12 +726,12 @@ impl<'s, 'a> Dynamics<'s, 'a> {
 
     /// Fills the input vector for `(t, y)`: state, and the muscle torques.
     fn load(&mut self, t: f64, y: &[f64]) {
-        let info = self.swing.info;
+        let info = self.drive.info;
         self.x[0] = t;
         self.x[1..1 + y.len()].copy_from_slice(y);
-        self.swing.system.aux(&self.x, &mut self.scratch, &mut self.aux);
+        self.drive.system.aux(&self.x, &mut self.scratch, &mut self.aux);
         let i0 = info.inputs_offset();
-        for a in 0..self.swing.muscles.len() {
+        for a in 0..self.drive.muscles.len() {
             let input = info.actuators[a].input;
             self.x[i0 + input] = self.muscle_torque(a, t);
         }
@@ -684,18 +753,18 @@ impl<'s, 'a> Dynamics<'s, 'a> {
     /// The right-hand side (and holding torques) at `(t, y)` into `out`.
     fn evaluate(&mut self, t: f64, y: &[f64]) {
         self.load(t, y);
-        self.swing.system.rhs(self.variant, &self.x, &mut self.scratch, &mut self.out);
+        self.drive.system.rhs(self.variant, &self.x, &mut self.scratch, &mut self.out);
         self.last_rhs = Some((self.variant, t));
         self.last_y.copy_from_slice(y);
     }
 
     fn kinematic(&mut self, t: f64, y: &[f64], out: &mut [f64]) {
         self.load(t, y);
-        self.swing.system.kinematic(&self.x, &mut self.scratch, out);
+        self.drive.system.kinematic(&self.x, &mut self.scratch, out);
     }
 
     fn set_dependent_speeds(&mut self, t: f64, y: &mut [f64], held: &[bool]) {
-        let info = self.swing.info;
+        let info = self.drive.info;
         let layout = info.aux_layout();
         self.load(t, y);
         let nq = info.coordinates.len();
@@ -709,7 +778,7 @@ impl<'s, 'a> Dynamics<'s, 'a> {
 
 impl OdeSystem for Dynamics<'_, '_> {
     fn dim(&self) -> usize {
-        self.swing.info.coordinates.len() + self.swing.info.speeds.len()
+        self.drive.info.coordinates.len() + self.drive.info.speeds.len()
     }
 
     fn rhs(&mut self, t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {

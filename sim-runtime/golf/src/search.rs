@@ -1,0 +1,230 @@
+//! Searching a golfer's controls for the largest objective (clubhead speed
+//! minus penalties): the thesis's genetic algorithm (Appendix D) or CMA-ES,
+//! over the controls the scenario leaves free, with checkpoints and resume.
+//!
+//! The search policy lives here, not in the command line: the GA's initial
+//! genes (the thesis's `[0, 0.25]` s inside the bounds), CMA-ES's settings
+//! (BIPOP restarts, a tolerance worth 1e-4 m/s), and a local start at given
+//! controls.
+
+use crate::study::{Setup, StudyError};
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use sim_runtime::drive::DriveOptions;
+use sim_runtime::optimize::{
+    Bounds, Cmaes, CmaesConfig, GaConfig, GeneticAlgorithm, Optimizer, Progress, Report, RestartRegime, Runner,
+};
+use std::path::{Path, PathBuf};
+
+/// The search methods.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SearchMethod {
+    /// The thesis's genetic algorithm (Appendix D): 200 × 2000.
+    Ga,
+    /// CMA-ES with bounds and BIPOP restarts.
+    #[default]
+    Cmaes,
+}
+
+impl SearchMethod {
+    /// Its name on the command line and in OPT JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            SearchMethod::Ga => "ga",
+            SearchMethod::Cmaes => "cmaes",
+        }
+    }
+
+    /// Evaluations when no budget is given: the thesis's full protocol for
+    /// the GA; for CMA-ES enough restarts to settle on golfer6.
+    pub fn default_budget(self) -> u64 {
+        match self {
+            SearchMethod::Ga => 200 * 2000,
+            SearchMethod::Cmaes => 20_000,
+        }
+    }
+}
+
+/// Initial CMA-ES step, as a fraction of each control's range, of a search
+/// started at given controls: small enough to stay in their basin.
+pub const START_SIGMA: f64 = 0.05;
+
+/// How one search runs.
+#[derive(Clone, Debug, Default)]
+pub struct SearchConfig {
+    /// Method.
+    pub method: SearchMethod,
+    /// Seed of every random draw: same seed, same result, whatever the thread count.
+    pub seed: u64,
+    /// Simulations at most (default [`SearchMethod::default_budget`]; a
+    /// resumed run keeps its own unless given one).
+    pub budget: Option<u64>,
+    /// Written after every generation.
+    pub checkpoint: Option<PathBuf>,
+    /// Continue the run in `checkpoint` instead of starting afresh.
+    pub resume: bool,
+    /// Start CMA-ES at these (full) controls with a step of [`START_SIGMA`]
+    /// of each range: a local refinement; restarts still sample the box.
+    pub start: Option<Vec<f64>>,
+}
+
+/// The best controls found and what they score.
+#[derive(Clone, Debug)]
+pub struct Found {
+    /// The whole control vector (fixed controls included).
+    pub controls: Vec<f64>,
+    /// Their objective.
+    pub objective: f64,
+    /// Their clubhead speed (m/s).
+    pub speed: f64,
+    /// Simulations run.
+    pub evaluations: u64,
+    /// The seed of the run (a resumed run's own).
+    pub seed: u64,
+    /// The optimiser's report (history, stop reason).
+    pub report: Report,
+}
+
+/// Searches the controls of `setup`; `progress` hears after every generation.
+pub fn search(setup: &Setup, config: &SearchConfig, progress: Option<&mut dyn FnMut(&Progress)>) -> Result<Found, StudyError> {
+    let info = setup.info();
+    let objective = setup.objective()?;
+    // The optimisers see the free controls only; every simulation gets them
+    // expanded with the fixed ones.
+    let space = setup.scenario.search_space(info).map_err(|source| StudyError::Controls { origin: "the scenario".into(), source })?;
+    let (lo, hi) = space.bounds();
+    let bounds = Bounds::new(lo.to_vec(), hi.to_vec()).map_err(|e| StudyError::Search(format!("control bounds: {e}")))?;
+    if config.start.is_some() && config.method == SearchMethod::Ga {
+        return Err(StudyError::Search("a start works with CMA-ES (the thesis's GA draws its initial genes)".into()));
+    }
+    if config.start.is_some() && config.resume {
+        return Err(StudyError::Search("a start and a resume exclude each other: a resumed run continues from its checkpoint".into()));
+    }
+    let start = config.start.as_ref().map(|x| space.restrict(x));
+    let seed = config.seed;
+    let ga = || {
+        let mut c = GaConfig::thesis(space.dimension());
+        // The thesis's initial genes, [0, 0.25] s, inside the bounds.
+        c.init_lower = lo.iter().map(|l| l.max(0.0)).collect();
+        c.init_upper = hi.iter().zip(&c.init_lower).map(|(h, l)| h.min(0.25).max(*l)).collect();
+        c.bounds = Some(bounds.clone());
+        GeneticAlgorithm::new(c, seed).map_err(|e| StudyError::Search(e.to_string()))
+    };
+    let cmaes = || {
+        let mut c = CmaesConfig::in_bounds(bounds.clone()).map_err(|e| StudyError::Search(e.to_string()))?;
+        if let Some(x0) = &start {
+            c.mean = x0.iter().zip(lo.iter().zip(hi)).map(|(x, (l, h))| x.clamp(*l, *h)).collect();
+            c.sigma = lo.iter().zip(hi).map(|(l, h)| START_SIGMA * (h - l)).collect();
+            c.tol_x = 1e-11 * c.sigma.iter().copied().fold(0.0, f64::max);
+        }
+        // Clubhead speeds are worth 1e-4 m/s, not 1e-12.
+        c.tol_fun = 1e-4;
+        // The best swings lie in narrow basins that large populations miss
+        // (IPOP alone: 3 of 8 seeds stuck 0.2 m/s low on medium/regular).
+        c.restart_regime = RestartRegime::Bipop;
+        Cmaes::new(c, seed).map_err(|e| StudyError::Search(e.to_string()))
+    };
+    let score = |c: &[f64]| objective.evaluate(&space.expand(c), &DriveOptions::default()).ok().map(|e| e.objective);
+    let (report, seed) = match config.method {
+        SearchMethod::Ga => run(ga, config, &score, progress)?,
+        SearchMethod::Cmaes => run(cmaes, config, &score, progress)?,
+    };
+    let best = report.best.clone().ok_or_else(|| StudyError::Search("every simulation of the search failed".into()))?;
+    let controls = space.expand(&best.x);
+    let e = objective
+        .evaluate(&controls, &DriveOptions::default())
+        .map_err(|e| StudyError::Search(format!("the best controls no longer simulate: {e}")))?;
+    Ok(Found { controls, objective: e.objective, speed: e.speed, evaluations: report.evaluations, seed, report })
+}
+
+/// Runs one optimiser type to its budget, from scratch or from a checkpoint.
+fn run<O>(
+    fresh: impl FnOnce() -> Result<O, StudyError>,
+    config: &SearchConfig,
+    score: &(dyn Fn(&[f64]) -> Option<f64> + Sync),
+    progress: Option<&mut dyn FnMut(&Progress)>,
+) -> Result<(Report, u64), StudyError>
+where
+    O: Optimizer + Serialize + DeserializeOwned + Seeded,
+{
+    let mut runner: Runner<'_, O> = if config.resume {
+        let path: &Path = config.checkpoint.as_deref().ok_or_else(|| StudyError::Search("a resume needs the checkpoint of the run".into()))?;
+        Runner::resume(path).map_err(|e| StudyError::Search(format!("cannot resume: {e}")))?
+    } else {
+        let mut r = Runner::new(fresh()?);
+        if let Some(p) = &config.checkpoint {
+            r = r.with_checkpoint(p);
+        }
+        r
+    };
+    // A resumed run keeps its budget unless given a new one.
+    match (config.budget, config.resume) {
+        (Some(n), _) => runner = runner.with_max_evaluations(n),
+        (None, false) => runner = runner.with_max_evaluations(config.method.default_budget()),
+        (None, true) => {}
+    }
+    if let Some(p) = progress {
+        runner = runner.with_progress(p);
+    }
+    let seed = runner.optimizer().seed();
+    let report = runner.run(|c: &[f64]| score(c)).map_err(|e| StudyError::Search(e.to_string()))?;
+    Ok((report, seed))
+}
+
+/// Optimisers that say their seed.
+trait Seeded {
+    fn seed(&self) -> u64;
+}
+
+impl Seeded for GeneticAlgorithm {
+    fn seed(&self) -> u64 {
+        GeneticAlgorithm::seed(self)
+    }
+}
+
+impl Seeded for Cmaes {
+    fn seed(&self) -> u64 {
+        Cmaes::seed(self)
+    }
+}
+
+/// OPT JSON (CONTRACT.md) of a finished search.
+pub fn opt_json(setup: &Setup, method: SearchMethod, found: &Found, wall_s: f64) -> serde_json::Value {
+    serde_json::json!({
+        "method": method.name(),
+        "seed": found.seed,
+        "evaluations": found.evaluations,
+        "wall_s": wall_s,
+        "objective": found.objective,
+        "clubhead_speed": found.speed,
+        "controls": setup.controls_json(&found.controls),
+        "golfer": setup.golfer,
+        "club": setup.club,
+    })
+}
+
+/// Writes a search's results into `dir`: `controls.json` (OPT JSON), the
+/// history (`history.csv`) and its plot (`history.png`, `history.svg`).
+pub fn write_outputs(dir: &Path, opt: &serde_json::Value, report: &Report) -> Result<(), StudyError> {
+    let path = dir.join("controls.json");
+    std::fs::write(&path, serde_json::to_string_pretty(opt).expect("serializes") + "\n").map_err(|e| StudyError::io("write", &path, e))?;
+    let path = dir.join("history.csv");
+    let mut text = String::from("generation,evaluations,failures,best,best_so_far\n");
+    let cell = |v: Option<f64>| v.map_or_else(String::new, |v| format!("{v}"));
+    for h in &report.history {
+        text.push_str(&format!("{},{},{},{},{}\n", h.generation, h.evaluations, h.failures, cell(h.best), cell(h.best_so_far)));
+    }
+    std::fs::write(&path, text).map_err(|e| StudyError::io("write", &path, e))?;
+    let series = |f: fn(&sim_runtime::optimize::GenerationRecord) -> Option<f64>| -> Vec<(f64, f64)> {
+        report.history.iter().filter_map(|h| f(h).filter(|v| v.is_finite()).map(|v| (h.evaluations as f64, v))).collect()
+    };
+    crate::report::write_line_plot(
+        dir,
+        "history",
+        "Best objective",
+        "evaluations",
+        "objective (m/s)",
+        vec![("best so far".into(), series(|h| h.best_so_far)), ("best of the generation".into(), series(|h| h.best))],
+    )
+    .map_err(|e| StudyError::io("write", dir, e))
+}

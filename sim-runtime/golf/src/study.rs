@@ -1,0 +1,301 @@
+//! A study: a swing scenario opened with its models, and one golfer with one
+//! club of it ([`Setup`]) simulated, scored and measured.
+//!
+//! This is the entry point of everything golf: `gsim swing`, `optimize`,
+//! `calibrate` and `reproduce` are thin shells over it, and so will be the
+//! Python bindings. A scenario names its model by path, relative to the
+//! scenario file's folder, or by a bundled model's name; the model is opened
+//! by `gsim-load`, which uses compiled code only for the very text it was
+//! compiled from.
+
+use crate::metrics::{SwingMetrics, measure};
+use crate::objective::{Evaluation, Objective};
+use crate::scenario::{Scenario, ScenarioError};
+use gsim_load::{LoadError, LoadOptions, LoadedModel};
+use gsim_system::{ModelInfo, System};
+use serde_json::{Map, Value, json};
+use sim_runtime::controls::{ControlError, control_names, control_vector};
+use sim_runtime::drive::{Drive, DriveError, DriveOptions, Method};
+use sim_runtime::record::{Row, rows};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+/// Why a study could not be set up or run.
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    /// The scenario is unreadable, or names something its model lacks.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// A model could not be opened (its text errors render located).
+    #[error(transparent)]
+    Load(#[from] LoadError),
+    /// A scenario's model is neither a file nor a bundled model.
+    #[error("the scenario's model `{name}` is neither a file ({tried}) nor a bundled model ({bundled})")]
+    ModelNotFound {
+        /// The name the scenario gives.
+        name: String,
+        /// The path tried.
+        tried: String,
+        /// The bundled models.
+        bundled: String,
+    },
+    /// No shipped controls for this golfer and club.
+    #[error("no shipped controls for golfer `{golfer}` with club `{club}`; give a controls file (controls: {controls})")]
+    NoShippedControls {
+        /// Golfer.
+        golfer: String,
+        /// Club.
+        club: String,
+        /// The model's controls.
+        controls: String,
+    },
+    /// Controls that do not fit the model.
+    #[error("{origin}: {source}")]
+    Controls {
+        /// Where they came from (a file, "shipped controls").
+        origin: String,
+        /// What is wrong.
+        source: ControlError,
+    },
+    /// The rules of a run do not fit the model.
+    #[error(transparent)]
+    Drive(#[from] DriveError),
+    /// A swing failed to simulate.
+    #[error("the swing of golfer `{golfer}` with club `{club}` failed: {source}")]
+    Swing {
+        /// Golfer.
+        golfer: String,
+        /// Club.
+        club: String,
+        /// Why.
+        source: DriveError,
+    },
+    /// A swing's metrics could not be computed.
+    #[error("golfer `{golfer}` with club `{club}`: {message}")]
+    Measure {
+        /// Golfer.
+        golfer: String,
+        /// Club.
+        club: String,
+        /// Why.
+        message: String,
+    },
+    /// A file could not be read or written.
+    #[error("cannot {action} {path}: {message}")]
+    Io {
+        /// `read` or `write`.
+        action: &'static str,
+        /// The file.
+        path: String,
+        /// Why.
+        message: String,
+    },
+    /// A search could not run.
+    #[error("{0}")]
+    Search(String),
+    /// A chapter-3 experiment could not run.
+    #[error("{0}")]
+    Experiment(String),
+}
+
+impl StudyError {
+    /// An I/O failure on `path`.
+    pub fn io(action: &'static str, path: &Path, e: impl std::fmt::Display) -> StudyError {
+        StudyError::Io { action, path: path.display().to_string(), message: e.to_string() }
+    }
+}
+
+/// A scenario and the models it names, opened once each.
+pub struct Study {
+    scenario: Arc<Scenario>,
+    /// The scenario file; `None` for the bundled reference scenario.
+    file: Option<PathBuf>,
+    /// Where the scenario's relative paths start.
+    dir: PathBuf,
+    load: LoadOptions,
+    models: Mutex<BTreeMap<String, Arc<LoadedModel>>>,
+}
+
+impl Study {
+    /// The reference scenario bundled with gsim (`models/golfer6.swing.json`).
+    pub fn reference(load: &LoadOptions) -> Result<Study, StudyError> {
+        let scenario = Scenario::parse(models::GOLFER6_SWING, "models/golfer6.swing.json")?;
+        Ok(Study::new(scenario, None, PathBuf::from(models::MODELS_DIR), load))
+    }
+
+    /// The scenario in `file`.
+    pub fn open(file: &Path, load: &LoadOptions) -> Result<Study, StudyError> {
+        let scenario = Scenario::read(file)?;
+        let dir = file.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+        Ok(Study::new(scenario, Some(file.to_path_buf()), dir, load))
+    }
+
+    /// The scenario in `file`, or the reference one.
+    pub fn open_or_reference(file: Option<&Path>, load: &LoadOptions) -> Result<Study, StudyError> {
+        match file {
+            Some(f) => Study::open(f, load),
+            None => Study::reference(load),
+        }
+    }
+
+    fn new(scenario: Scenario, file: Option<PathBuf>, dir: PathBuf, load: &LoadOptions) -> Study {
+        Study { scenario: Arc::new(scenario), file, dir, load: load.clone(), models: Mutex::new(BTreeMap::new()) }
+    }
+
+    /// The scenario.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// The scenario file as reports name it.
+    pub fn label(&self) -> String {
+        self.file.as_ref().map_or_else(|| "models/golfer6.swing.json".to_string(), |f| f.display().to_string())
+    }
+
+    /// The scenario file, `None` for the reference scenario.
+    pub fn file(&self) -> Option<&Path> {
+        self.file.as_deref()
+    }
+
+    /// A model the scenario names (`model`, a club's, the club replay's):
+    /// the file relative to the scenario's folder if there is one, else the
+    /// bundled model of that name. Opened once per study.
+    pub fn model(&self, name: &str) -> Result<Arc<LoadedModel>, StudyError> {
+        if let Some(m) = self.models.lock().expect("not poisoned").get(name) {
+            return Ok(m.clone());
+        }
+        let path = self.dir.join(name);
+        let loaded = if path.is_file() {
+            gsim_load::open(&path, &self.load)?
+        } else {
+            gsim_load::open_bundled(name).map_err(|_| StudyError::ModelNotFound {
+                name: name.to_string(),
+                tried: path.display().to_string(),
+                bundled: models::bundled().iter().map(|b| b.file).collect::<Vec<_>>().join(", "),
+            })?
+        };
+        let loaded = Arc::new(loaded);
+        self.models.lock().expect("not poisoned").insert(name.to_string(), loaded.clone());
+        Ok(loaded)
+    }
+
+    /// One golfer with one club (the scenario's defaults when not given).
+    pub fn setup(&self, golfer: Option<&str>, club: Option<&str>) -> Result<Setup, StudyError> {
+        let scenario = &self.scenario;
+        let golfer = golfer.unwrap_or(&scenario.default_golfer).to_string();
+        let club = club.unwrap_or(&scenario.default_club).to_string();
+        let model = self.model(scenario.model_file(&club)?)?;
+        let constants = scenario.constants(model.system.info(), &golfer, &club)?;
+        Ok(Setup { scenario: self.scenario.clone(), model, constants, golfer, club })
+    }
+}
+
+/// One golfer with one club: the model, its constants, the scenario.
+#[derive(Clone)]
+pub struct Setup {
+    /// The scenario.
+    pub scenario: Arc<Scenario>,
+    /// The model the club swings with.
+    pub model: Arc<LoadedModel>,
+    /// The model's constants for this golfer and club.
+    pub constants: Vec<f64>,
+    /// Golfer name.
+    pub golfer: String,
+    /// Club name.
+    pub club: String,
+}
+
+/// One recorded, scored and measured swing.
+pub struct Simulated {
+    /// The score.
+    pub eval: Evaluation,
+    /// Every recorded step, evaluated.
+    pub rows: Vec<Row>,
+    /// Table 3.1.2.1's quantities and the others of chapter 3.
+    pub metrics: SwingMetrics,
+}
+
+impl Setup {
+    /// The equations.
+    pub fn system(&self) -> &dyn System {
+        &*self.model.system
+    }
+
+    /// Names and sizes of the model.
+    pub fn info(&self) -> &ModelInfo {
+        self.model.system.info()
+    }
+
+    /// The model prepared for this golfer's swings.
+    pub fn drive(&self) -> Result<Drive<'_>, StudyError> {
+        Ok(Drive::new(self.system(), &self.scenario.rules(), self.constants.clone())?)
+    }
+
+    /// The objective of this golfer's swings.
+    pub fn objective(&self) -> Result<Objective<'_>, StudyError> {
+        Ok(Objective::new(self.drive()?, &self.scenario)?)
+    }
+
+    /// The controls shipped for this golfer and club.
+    pub fn shipped_controls(&self) -> Result<Vec<f64>, StudyError> {
+        let named = self.scenario.shipped_controls(&self.golfer, &self.club).ok_or_else(|| StudyError::NoShippedControls {
+            golfer: self.golfer.clone(),
+            club: self.club.clone(),
+            controls: control_names(self.info()).join(", "),
+        })?;
+        self.named_controls(named, "shipped controls")
+    }
+
+    /// Controls from a file: an object of control name to seconds, or OPT
+    /// JSON (its `controls`).
+    pub fn controls_from_file(&self, file: &Path) -> Result<Vec<f64>, StudyError> {
+        let text = std::fs::read_to_string(file).map_err(|e| StudyError::io("read", file, e))?;
+        let v: Value = serde_json::from_str(&text).map_err(|e| StudyError::io("read", file, e))?;
+        let obj = v.get("controls").unwrap_or(&v);
+        let named: BTreeMap<String, f64> = serde_json::from_value(obj.clone())
+            .map_err(|e| StudyError::io("read", file, format!("controls must be an object of name to seconds: {e}")))?;
+        self.named_controls(&named, &file.display().to_string())
+    }
+
+    fn named_controls(&self, named: &BTreeMap<String, f64>, origin: &str) -> Result<Vec<f64>, StudyError> {
+        control_vector(self.info(), named).map_err(|source| StudyError::Controls { origin: origin.to_string(), source })
+    }
+
+    /// Controls as a JSON object of name to seconds.
+    pub fn controls_json(&self, controls: &[f64]) -> Value {
+        let m: Map<String, Value> = control_names(self.info()).into_iter().zip(controls).map(|(n, v)| (n, json!(v))).collect();
+        Value::Object(m)
+    }
+
+    /// Simulates one swing with `controls`, recording it, and measures it.
+    pub fn simulate(&self, controls: &[f64], method: Method) -> Result<Simulated, StudyError> {
+        let objective = self.objective()?;
+        let eval = objective
+            .evaluate(controls, &DriveOptions { method, record: true })
+            .map_err(|source| StudyError::Swing { golfer: self.golfer.clone(), club: self.club.clone(), source })?;
+        let windows = objective.windows(controls)?;
+        let rows = rows(objective.drive(), &windows, &eval.result);
+        let metrics = measure(objective.drive(), &self.scenario, &eval.result, &rows).map_err(|e| StudyError::Measure {
+            golfer: self.golfer.clone(),
+            club: self.club.clone(),
+            message: format!("{e} (t_max = {} s; penalty {:.3}, objective {:.3})", self.scenario.t_max, eval.penalty, eval.objective),
+        })?;
+        Ok(Simulated { eval, rows, metrics })
+    }
+
+    /// SWING JSON: the metrics, the objective, what each penalty costs, the
+    /// golfer and the club.
+    pub fn swing_json(&self, sim: &Simulated) -> Value {
+        let mut v = serde_json::to_value(&sim.metrics).expect("metrics serialize");
+        let o = v.as_object_mut().expect("an object");
+        let e = &sim.eval;
+        o.insert("penalty".into(), json!(e.penalty));
+        o.insert("objective".into(), json!(e.objective));
+        let parts: Map<String, Value> = self.scenario.penalties.iter().zip(&e.parts).map(|(p, v)| (p.name.clone(), json!(v))).collect();
+        o.insert("penalties".into(), Value::Object(parts));
+        o.insert("golfer".into(), json!(self.golfer));
+        o.insert("club".into(), json!(self.club));
+        v
+    }
+}
