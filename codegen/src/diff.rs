@@ -234,7 +234,7 @@ impl TimeDerivative {
         let rates = self.speed_rates;
         let mut leaf = |a: &mut Arena, s: Sym| match s {
             Sym::Time => a.one(),
-            Sym::Const(_) | Sym::Reaction(_) => a.zero(),
+            Sym::Const(_) | Sym::Reaction(_) | Sym::Multiplier(_) => a.zero(),
             Sym::Coord(i) => qdot[i as usize],
             Sym::Speed(i) => {
                 if rates {

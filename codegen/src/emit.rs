@@ -38,6 +38,8 @@ pub fn emit_module(eq: &Equations, module: &str, source_hash: u64) -> Result<Tok
     }
     tapes.push(("aux".to_string(), None, eq.aux_tape()?));
     tapes.push(("kinematic".to_string(), None, eq.kinematic_tape()?));
+    tapes.push(("constraints".to_string(), None, eq.constraint_tape()?));
+    tapes.push(("energy".to_string(), None, eq.energy_tape()?));
     let mut functions = Vec::new();
     let mut scratch = 0usize;
     for (name, prefix, tape) in &tapes {
@@ -59,6 +61,7 @@ pub fn emit_module(eq: &Equations, module: &str, source_hash: u64) -> Result<Tok
     });
     let aux_len = info.aux_layout().len;
     let kin_len = info.kinematic_outputs.len();
+    let con_len = info.constraint_layout().len;
     let info_tokens = emit_info(info);
     let typed = emit_typed(eq);
     let hash = Literal::u64_suffixed(source_hash);
@@ -132,6 +135,22 @@ pub fn emit_module(eq: &Equations, module: &str, source_hash: u64) -> Result<Tok
                     let x = arr::<N_INPUTS>(x);
                     let s = arr_mut::<SCRATCH>(&mut scratch.0);
                     kinematic(x, s, arr_mut::<#kin_len>(out));
+                }
+                fn constraints(&self, x: &[f64], scratch: &mut ::gsim_system::Scratch, out: &mut [f64]) {
+                    if scratch.0.len() < SCRATCH {
+                        scratch.0.resize(SCRATCH, 0.0);
+                    }
+                    let x = arr::<N_INPUTS>(x);
+                    let s = arr_mut::<SCRATCH>(&mut scratch.0);
+                    constraints(x, s, arr_mut::<#con_len>(out));
+                }
+                fn energy(&self, x: &[f64], scratch: &mut ::gsim_system::Scratch, out: &mut [f64]) {
+                    if scratch.0.len() < SCRATCH {
+                        scratch.0.resize(SCRATCH, 0.0);
+                    }
+                    let x = arr::<N_INPUTS>(x);
+                    let s = arr_mut::<SCRATCH>(&mut scratch.0);
+                    energy(x, s, arr_mut::<2>(out));
                 }
                 fn backend(&self) -> &'static str {
                     "compiled"
@@ -447,6 +466,15 @@ fn emit_info(info: &gsim_system::ModelInfo) -> TokenStream {
         strings(&info.units.outputs),
     );
     let kinematic = &info.kinematic_outputs;
+    let aux_speeds = strings(&info.auxiliary_speeds);
+    let constraints = info.constraints.iter().map(|c| {
+        let (n, conf, rows, unit, outs) = (&c.name, c.configuration, c.rows, &c.unit, &c.reaction_outputs);
+        quote!(::gsim_system::ConstraintInfo { name: #n.to_string(), configuration: #conf, rows: #rows, unit: #unit.to_string(), reaction_outputs: vec![#(#outs),*] })
+    });
+    let limits = info.limits.iter().map(|l| {
+        let (n, q) = (&l.name, l.coordinate);
+        quote!(::gsim_system::LimitInfo { name: #n.to_string(), coordinate: #q })
+    });
     quote! {
         fn info() -> ::gsim_system::ModelInfo {
             ::gsim_system::ModelInfo {
@@ -467,6 +495,9 @@ fn emit_info(info: &gsim_system::ModelInfo) -> TokenStream {
                 initial_u: #u0,
                 actuators: vec![#(#actuators),*],
                 parameter_sets: vec![#(#sets),*],
+                auxiliary_speeds: #aux_speeds,
+                constraints: vec![#(#constraints),*],
+                limits: vec![#(#limits),*],
                 units: ::gsim_system::Units { coordinates: #uc, speeds: #us, inputs: #ui, reactions: #ur, outputs: #uo },
             }
         }

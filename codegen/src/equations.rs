@@ -67,6 +67,11 @@ pub struct Equations {
     pub aux: Program,
     /// The kinematic outputs (see [`gsim_system::ModelInfo::kinematic_outputs`]).
     pub kinematic: Program,
+    /// The constraints' residuals and Jacobians (see
+    /// [`gsim_system::ConstraintLayout`]).
+    pub constraints: Program,
+    /// `[kinetic energy, potential energy]`.
+    pub energy: Program,
     /// What the runtime needs to know of the model.
     pub info: gsim_system::ModelInfo,
 }
@@ -100,6 +105,17 @@ pub fn derive(model: &Model) -> Result<Equations, DeriveError> {
             aux.push(k.scalar(p)?);
         }
     }
+    for l in &model.limits {
+        for (bound, none) in [(&l.lower, f64::NEG_INFINITY), (&l.upper, f64::INFINITY)] {
+            aux.push(match bound {
+                Some(b) => k.scalar(b)?,
+                None => k.ar.num(none),
+            });
+        }
+    }
+    let constraints = constraint_program(&mut k, &free)?;
+    let ke = k.kinetic_energy()?;
+    let pe = k.potential_energy()?;
     let variants = variant_programs(&mut k, &free, &outputs)?;
     let layout = Layout {
         model: model.name.clone(),
@@ -117,7 +133,7 @@ pub fn derive(model: &Model) -> Result<Equations, DeriveError> {
     let mut kinematic = Vec::new();
     for (i, &o) in outputs.iter().enumerate() {
         let state_only = k.ar.symbols(o).iter().all(|s| match s {
-            Sym::SpeedDot(_) | Sym::Reaction(_) | Sym::InputDot(..) | Sym::Temp(_) => false,
+            Sym::SpeedDot(_) | Sym::Reaction(_) | Sym::Multiplier(_) | Sym::InputDot(..) | Sym::Temp(_) => false,
             Sym::Input(j) => !held.contains(j),
             _ => true,
         });
@@ -134,8 +150,50 @@ pub fn derive(model: &Model) -> Result<Equations, DeriveError> {
         variants,
         aux: Program { bindings: Vec::new(), outputs: aux },
         kinematic: Program { bindings: Vec::new(), outputs: kinematic },
+        constraints,
+        energy: Program { bindings: Vec::new(), outputs: vec![ke, pe] },
         info,
     })
+}
+
+/// The constraint values of [`gsim_system::ConstraintLayout`]: position
+/// residuals of the configuration constraints and `∂r/∂q`, then for every
+/// constraint the velocity residual `A u + b` as `A = ∂ṙ/∂u` and `b = ṙ|u=0`
+/// (a configuration constraint's rate through the kinematic equations, a
+/// motion constraint's residual), all in the actual motion.
+fn constraint_program(k: &mut Kin<'_>, free: &crate::kane::FreeEquations) -> Result<Program, DeriveError> {
+    let m = k.m;
+    let (mut position, mut jacobian, mut matrix, mut rest) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let zero = k.ar.zero();
+    let real = free.real.clone();
+    let no_speeds = |s: Sym| match s {
+        Sym::Speed(i) if real.contains(&i) => Some(zero),
+        _ => None,
+    };
+    let mut memo = rustc_hash::FxHashMap::default();
+    for c in &m.constraints {
+        for r in &c.residuals {
+            let g0 = k.scalar(r)?;
+            let g0 = k.motion(g0);
+            let rate = match c.kind {
+                model_dsl::model::ConstraintKind::Configuration => {
+                    position.push(g0);
+                    for q in 0..m.coordinates.len() {
+                        jacobian.push(k.ar.diff(g0, Sym::Coord(q as u32)));
+                    }
+                    let d = k.td.dt(&mut k.ar, g0);
+                    k.motion(d)
+                }
+                model_dsl::model::ConstraintKind::Motion => g0,
+            };
+            for &s in &free.real {
+                matrix.push(k.ar.diff(rate, Sym::Speed(s)));
+            }
+            rest.push(k.ar.subs(rate, &no_speeds, &mut memo));
+        }
+    }
+    let outputs = position.into_iter().chain(jacobian).chain(matrix).chain(rest).collect();
+    Ok(Program { bindings: Vec::new(), outputs })
 }
 
 /// The runtime's view of a model.
@@ -177,6 +235,19 @@ fn model_info(m: &Model, l: &Layout) -> gsim_system::ModelInfo {
                 has_duration: a.has_duration,
             })
             .collect(),
+        auxiliary_speeds: m.speeds.iter().filter(|s| s.auxiliary).map(|s| s.name.clone()).collect(),
+        constraints: m
+            .constraints
+            .iter()
+            .map(|c| ConstraintInfo {
+                name: c.name.clone(),
+                configuration: c.kind == model_dsl::model::ConstraintKind::Configuration,
+                rows: c.residuals.len(),
+                unit: unit(c.dims, "1"),
+                reaction_outputs: c.reaction_outputs.iter().map(|o| l.outputs.iter().position(|x| x == o).expect("a reaction output")).collect(),
+            })
+            .collect(),
+        limits: m.limits.iter().map(|x| LimitInfo { name: x.name.clone(), coordinate: x.coordinate.index() }).collect(),
         parameter_sets: m
             .parameter_sets
             .iter()
@@ -218,6 +289,16 @@ impl Equations {
     /// Linearizes the kinematic outputs.
     pub fn kinematic_tape(&self) -> Result<Tape, TapeError> {
         Tape::build(&self.arena, &self.kinematic, self.kinematic.outputs.len(), &self.layout, self.layout.n_inputs())
+    }
+
+    /// Linearizes the constraint program.
+    pub fn constraint_tape(&self) -> Result<Tape, TapeError> {
+        Tape::build(&self.arena, &self.constraints, self.constraints.outputs.len(), &self.layout, self.layout.n_inputs())
+    }
+
+    /// Linearizes the energy program.
+    pub fn energy_tape(&self) -> Result<Tape, TapeError> {
+        Tape::build(&self.arena, &self.energy, self.energy.outputs.len(), &self.layout, self.layout.n_inputs())
     }
 
     /// Linearizes the auxiliary program.

@@ -51,6 +51,9 @@ pub enum Sym {
     InputDot(u32, u8),
     /// An unknown reaction.
     Reaction(u32),
+    /// A constraint multiplier, by its row among all constraints' residuals
+    /// (model order); solved with the motion in each variant.
+    Multiplier(u32),
     /// A temporary: the value of an earlier binding of a [`crate::program::Program`].
     Temp(u32),
 }
@@ -67,6 +70,7 @@ impl Sym {
             Sym::InputDot(i, k) => (6, u64::from(i) * 7 + u64::from(k)),
             Sym::Reaction(i) => (7, i.into()),
             Sym::Temp(i) => (8, i.into()),
+            Sym::Multiplier(i) => (9, i.into()),
         };
         let h = (tag.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ i.wrapping_mul(0xC2B2_AE3D_27D4_EB4F)).rotate_left(29);
         1u64 << (h.wrapping_mul(0x1656_67B1_9E37_79F9) >> 58)

@@ -55,6 +55,10 @@ pub struct Interpreter {
     pub aux: Tape,
     /// The kinematic-outputs tape.
     pub kinematic: Tape,
+    /// The constraints' tape.
+    pub constraints: Tape,
+    /// The energy tape.
+    pub energy: Tape,
     info: gsim_system::ModelInfo,
     scratch: usize,
 }
@@ -75,8 +79,14 @@ impl Interpreter {
         }
         let aux = eq.aux_tape().map_err(err)?;
         let kinematic = eq.kinematic_tape().map_err(err)?;
-        let scratch =
-            tapes.iter().map(|t| t.full.scratch_len()).chain([aux.scratch_len(), kinematic.scratch_len()]).max().unwrap_or(0);
+        let constraints = eq.constraint_tape().map_err(err)?;
+        let energy = eq.energy_tape().map_err(err)?;
+        let scratch = tapes
+            .iter()
+            .map(|t| t.full.scratch_len())
+            .chain([aux.scratch_len(), kinematic.scratch_len(), constraints.scratch_len(), energy.scratch_len()])
+            .max()
+            .unwrap_or(0);
         Ok(Interpreter {
             layout: eq.layout.clone(),
             variant_names: eq.variants.iter().map(|v| v.name.clone()).collect(),
@@ -84,6 +94,8 @@ impl Interpreter {
             tapes,
             aux,
             kinematic,
+            constraints,
+            energy,
             info: eq.info.clone(),
             scratch,
         })
@@ -129,6 +141,14 @@ impl gsim_system::System for Interpreter {
 
     fn kinematic(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
         self.kinematic.eval(x, &mut scratch.0, out);
+    }
+
+    fn constraints(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
+        self.constraints.eval(x, &mut scratch.0, out);
+    }
+
+    fn energy(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
+        self.energy.eval(x, &mut scratch.0, out);
     }
 
     fn backend(&self) -> &'static str {

@@ -148,6 +148,17 @@ pub fn free_equations(k: &mut Kin<'_>) -> Result<FreeEquations, DeriveError> {
             active_parts[r].push(d);
         }
     }
+    // Joint limits act on their coordinate: F_r += f ∂q̇/∂u_r.
+    for l in &m.limits {
+        let (f, _, _) = k.limit_terms(l)?;
+        let qd = k.td.qdot[l.coordinate.index()];
+        for (r, parts) in active_parts.iter_mut().enumerate() {
+            let d = k.ar.diff(qd, Sym::Speed(r as u32));
+            if !k.ar.is_zero(d) {
+                parts.push(k.ar.mul(f, d));
+            }
+        }
+    }
     let generalized_active: Vec<ExprId> = active_parts.into_iter().map(|p| k.ar.sum(p)).collect();
 
     // Generalized inertia forces and the mass matrix.

@@ -455,6 +455,10 @@ impl<'m> Kin<'m> {
             Expr::Input(i) => self.ar.sym(Sym::Input(i.0)),
             Expr::InputDot(i, k) => self.ar.sym(Sym::InputDot(i.0, *k)),
             Expr::Reaction(r) => self.ar.sym(Sym::Reaction(r.0)),
+            Expr::ConstraintReaction { constraint, row } => {
+                let first: usize = self.m.constraints[..*constraint as usize].iter().map(|c| c.residuals.len()).sum();
+                self.ar.sym(Sym::Multiplier((first + *row as usize) as u32))
+            }
             Expr::Scalar(s) => {
                 if let Some(x) = self.scalars[s.index()] {
                     return Ok(x);
@@ -773,6 +777,103 @@ impl<'m> Kin<'m> {
         Ok(self.motion(ke))
     }
 
+    /// The rate in N of a vector expression with every position
+    /// differentiated as the velocity of its points (auxiliary speeds
+    /// included), and every basis vector as turning with its frame: in the
+    /// actual motion it is the plain time derivative; its partials with
+    /// respect to the auxiliary speeds are the virtual motions a constraint
+    /// between those points sees (a reaction exposed by auxiliary speeds, such
+    /// as the grip force, then includes the constraint's force).
+    pub fn kinematic_rate(&mut self, e: &VecExpr) -> Result<Vector, DeriveError> {
+        Ok(match e {
+            VecExpr::Zero => Vector::zero(),
+            VecExpr::Basis(f, k) => {
+                let w = self.omega_of(*f);
+                let b = Vector::basis(&self.ar, *f, *k as usize);
+                self.frames.cross(&mut self.ar, &w, &b)
+            }
+            VecExpr::Named(v) => self.kinematic_rate(&self.m.vectors[v.index()].expr)?,
+            VecExpr::Scale(s, v) => {
+                let x = self.scalar(s)?;
+                let dx = self.td.dt(&mut self.ar, x);
+                let vv = self.vector(v)?;
+                let rv = self.kinematic_rate(v)?;
+                let a = vv.scale(&mut self.ar, dx);
+                let b = rv.scale(&mut self.ar, x);
+                a.add(&mut self.ar, &b)
+            }
+            VecExpr::Add(a, b) | VecExpr::Sub(a, b) => {
+                let (ra, rb) = (self.kinematic_rate(a)?, self.kinematic_rate(b)?);
+                if matches!(e, VecExpr::Add(..)) { ra.add(&mut self.ar, &rb) } else { ra.sub(&mut self.ar, &rb) }
+            }
+            VecExpr::Neg(a) => {
+                let r = self.kinematic_rate(a)?;
+                let m1 = self.ar.num(-1.0);
+                r.scale(&mut self.ar, m1)
+            }
+            VecExpr::Cross(a, b) => {
+                let (va, vb) = (self.vector(a)?, self.vector(b)?);
+                let (ra, rb) = (self.kinematic_rate(a)?, self.kinematic_rate(b)?);
+                let x = self.frames.cross(&mut self.ar, &ra, &vb);
+                let y = self.frames.cross(&mut self.ar, &va, &rb);
+                x.add(&mut self.ar, &y)
+            }
+            VecExpr::Position(a, b) => {
+                let (va, vb) = (self.velocity(*a)?, self.velocity(*b)?);
+                vb.sub(&mut self.ar, &va)
+            }
+            other => {
+                let v = self.vector(other)?;
+                self.dt_vec(&v, self.n)
+            }
+        })
+    }
+
+    /// The generalized force of a joint limit on its coordinate, its spring
+    /// energy and the power of its damping (actual motion): beyond a bound
+    /// `b` by `δ = max(0, ±(q - b))`, force `∓k δ - c q' [δ > 0]`, energy
+    /// `k δ²/2`, power `-c q'² [δ > 0]`. The kinks (`max`, the step) are
+    /// written with `abs` and `sign`, so the runtime restarts its integration
+    /// where `q` crosses a bound (the bounds are in the auxiliary values).
+    pub fn limit_terms(&mut self, l: &Limit) -> Result<(ExprId, ExprId, ExprId), DeriveError> {
+        let q = self.ar.sym(Sym::Coord(l.coordinate.0));
+        let qd = self.td.qdot[l.coordinate.index()];
+        let qd = self.motion(qd);
+        let k = self.scalar(&l.stiffness)?;
+        let c = match &l.damping {
+            Some(c) => Some(self.scalar(c)?),
+            None => None,
+        };
+        let (mut force, mut energy, mut power) = (Vec::new(), Vec::new(), Vec::new());
+        for (bound, side) in [(&l.upper, 1.0), (&l.lower, -1.0)] {
+            let Some(b) = bound else { continue };
+            let b = self.scalar(b)?;
+            // Penetration beyond the bound, positive when engaged.
+            let d = self.ar.sub(q, b);
+            let d = self.ar.scale(side, d);
+            let ad = self.ar.f1(F1::Abs, d);
+            let sum = self.ar.add(d, ad);
+            let pen = self.ar.scale(0.5, sum);
+            let sg = self.ar.f1(F1::Sign, d);
+            let one = self.ar.one();
+            let on = self.ar.add(one, sg);
+            let engaged = self.ar.scale(0.5, on);
+            let kp = self.ar.mul(k, pen);
+            force.push(self.ar.scale(-side, kp));
+            let p2 = self.ar.powi(pen, 2);
+            let e = self.ar.mul(k, p2);
+            energy.push(self.ar.scale(0.5, e));
+            if let Some(c) = c {
+                let cq = self.ar.mul(c, qd);
+                let f = self.ar.mul(cq, engaged);
+                force.push(self.ar.neg(f));
+                let p = self.ar.mul(f, qd);
+                power.push(self.ar.neg(p));
+            }
+        }
+        Ok((self.ar.sum(force), self.ar.sum(energy), self.ar.sum(power)))
+    }
+
     /// Gravitational potential (relative to the origin) plus spring energy.
     pub fn potential_energy(&mut self) -> Result<ExprId, DeriveError> {
         let mut parts = Vec::new();
@@ -818,6 +919,10 @@ impl<'m> Kin<'m> {
                 }
                 _ => {}
             }
+        }
+        for l in &self.m.limits {
+            let (_, e, _) = self.limit_terms(l)?;
+            parts.push(e);
         }
         let pe = self.ar.sum(parts);
         Ok(self.motion(pe))
@@ -875,6 +980,10 @@ impl Kin<'_> {
                 }
                 _ => {}
             }
+        }
+        for l in &m.limits {
+            let (_, _, p) = self.limit_terms(l)?;
+            parts.push(p);
         }
         let p = self.ar.sum(parts);
         Ok(self.motion(p))

@@ -42,14 +42,65 @@ pub struct VariantProgram {
 /// Builds the program of each variant.
 pub fn variant_programs(k: &mut Kin<'_>, free: &FreeEquations, outputs: &[ExprId]) -> Result<Vec<VariantProgram>, DeriveError> {
     let m = k.m;
+    let aux_rows = constraint_aux_rows(k, free)?;
     let mut out = Vec::with_capacity(m.variants.len());
     for v in &m.variants {
-        out.push(variant_program(k, free, outputs, v)?);
+        out.push(variant_program(k, free, outputs, &aux_rows, v)?);
     }
     Ok(out)
 }
 
-fn variant_program(k: &mut Kin<'_>, free: &FreeEquations, outputs: &[ExprId], v: &Variant) -> Result<VariantProgram, DeriveError> {
+/// Per constraint row, its partial velocity with respect to each auxiliary
+/// speed (actual motion): how the constraint's force enters the equations
+/// of the auxiliary speeds, and so the reactions they expose. A vector
+/// constraint is differentiated kinematically ([`Kin::kinematic_rate`]), so
+/// a point joined by it that moves with an auxiliary speed (the club's grip
+/// point, with the grip's slip speeds) sees its force; a scalar
+/// configuration constraint, a function of the coordinates only, has none.
+fn constraint_aux_rows(k: &mut Kin<'_>, free: &FreeEquations) -> Result<Vec<Vec<ExprId>>, DeriveError> {
+    let m = k.m;
+    let mut rows = Vec::new();
+    for c in &m.constraints {
+        for (ri, r) in c.residuals.iter().enumerate() {
+            let rate = match (&c.vector, c.kind) {
+                (_, ConstraintKind::Motion) => Some(k.scalar(r)?),
+                (Some((diff, frame)), ConstraintKind::Configuration) => {
+                    // d/dt (d · fₖ) = ḋ · fₖ + d · (ω_F × fₖ).
+                    let d = k.vector(diff)?;
+                    let dd = k.kinematic_rate(diff)?;
+                    let basis = VecExpr::Basis(*frame, ri as u8);
+                    let f = k.vector(&basis)?;
+                    let df = k.kinematic_rate(&basis)?;
+                    let a = k.frames.dot(&mut k.ar, &dd, &f);
+                    let b = k.frames.dot(&mut k.ar, &d, &df);
+                    Some(k.ar.add(a, b))
+                }
+                (None, ConstraintKind::Configuration) => None,
+            };
+            let row = match rate {
+                Some(rate) => {
+                    let mut row = Vec::with_capacity(free.aux.len());
+                    for &a in &free.aux {
+                        let d = k.ar.diff(rate, Sym::Speed(a));
+                        row.push(k.motion(d));
+                    }
+                    row
+                }
+                None => vec![k.ar.zero(); free.aux.len()],
+            };
+            rows.push(row);
+        }
+    }
+    Ok(rows)
+}
+
+fn variant_program(
+    k: &mut Kin<'_>,
+    free: &FreeEquations,
+    outputs: &[ExprId],
+    con_aux: &[Vec<ExprId>],
+    v: &Variant,
+) -> Result<VariantProgram, DeriveError> {
     let m = k.m;
     let n = free.real.len();
     let state_of = |speed: u32| free.real.iter().position(|&r| r == speed).expect("a real speed");
@@ -117,8 +168,15 @@ fn variant_program(k: &mut Kin<'_>, free: &FreeEquations, outputs: &[ExprId], v:
     };
     let mut memo0 = FxHashMap::default();
     let f0: Vec<ExprId> = forcing.iter().map(|&f| k.ar.subs(f, &no_hold, &mut memo0)).collect();
-    // Workless constraints: rows ∂g/∂u, right side -dg/dt|u̇=0.
+    // Workless constraints: rows ∂g/∂u, right side -dg/dt|u̇=0, both with
+    // the dependent speeds eliminated (the constraint as the variant's
+    // independent speeds see it); and the constraint's generalized force
+    // `λ ∂g/∂u` over every speed, dependent ones included — the force the
+    // closure really applies, which the holding torques then balance. (With
+    // the eliminated rows instead, the part of that force along a lock would
+    // vanish and the holding torques would come out wrong.)
     let mut con_rows: Vec<Vec<ExprId>> = Vec::new();
+    let mut con_force: Vec<Vec<ExprId>> = Vec::new();
     let mut con_rhs: Vec<ExprId> = Vec::new();
     for c in &m.constraints {
         for r in &c.residuals {
@@ -128,6 +186,7 @@ fn variant_program(k: &mut Kin<'_>, free: &FreeEquations, outputs: &[ExprId], v:
                 ConstraintKind::Motion => g0,
             };
             let g = k.motion(g);
+            let force: Vec<ExprId> = free.real.iter().map(|&s| k.ar.diff(g, Sym::Speed(s))).collect();
             let g = sub_sigma(k, g, &mut memo);
             let row: Vec<ExprId> = free.real.iter().map(|&s| k.ar.diff(g, Sym::Speed(s))).collect();
             for &x in &row {
@@ -148,6 +207,7 @@ fn variant_program(k: &mut Kin<'_>, free: &FreeEquations, outputs: &[ExprId], v:
             let mut mm = FxHashMap::default();
             let rest = k.ar.subs(gd, &no_rates, &mut mm);
             con_rows.push(row);
+            con_force.push(force.into_iter().map(|f| sub_sigma(k, f, &mut memo)).collect());
             con_rhs.push(k.ar.neg(rest));
         }
     }
@@ -167,7 +227,7 @@ fn variant_program(k: &mut Kin<'_>, free: &FreeEquations, outputs: &[ExprId], v:
     let y0 = b.cholesky_solve(&l, &inv, &f0);
     // G = [B, Aᶜᵀ], A = [A_lock; A_con].
     let mut g_cols: Vec<Vec<ExprId>> = b_cols.iter().map(|c| c.iter().map(|&x| b.bind(x)).collect()).collect();
-    g_cols.extend(con_rows.iter().cloned());
+    g_cols.extend(con_force.iter().map(|c| c.iter().map(|&x| b.bind(x)).collect::<Vec<_>>()));
     let rows: Vec<Vec<ExprId>> = lock_rows.iter().chain(&con_rows).cloned().collect();
     let rhs_c: Vec<ExprId> = lock_rows.iter().map(|_| b.ar.zero()).chain(con_rhs.iter().copied()).collect();
     let mut udot = y0.clone();
@@ -219,6 +279,10 @@ fn variant_program(k: &mut Kin<'_>, free: &FreeEquations, outputs: &[ExprId], v:
     for (li, &h) in held.iter().enumerate() {
         rate_map.insert(Sym::Input(h), tau[li]);
     }
+    // The constraints' multipliers, by row.
+    for (r, &lambda) in mu.iter().skip(held.len()).enumerate() {
+        rate_map.insert(Sym::Multiplier(r as u32), lambda);
+    }
     let mut outs: Vec<ExprId> = Vec::new();
     outs.extend(qdot.iter().copied());
     outs.extend(udot.iter().copied());
@@ -242,7 +306,17 @@ fn variant_program(k: &mut Kin<'_>, free: &FreeEquations, outputs: &[ExprId], v:
                 let x = after(&mut b, free.reaction_matrix[a][j], &mut ms, &mut mr);
                 rm[a][j] = b.bind(x);
             }
-            let g = after(&mut b, free.reaction_rest[a], &mut ms, &mut mr);
+            // The auxiliary speed's equation, with the constraints' forces
+            // on the points it moves.
+            let mut parts = vec![free.reaction_rest[a]];
+            for (r, row) in con_aux.iter().enumerate() {
+                if !b.ar.is_zero(row[a]) {
+                    let lambda = b.ar.sym(Sym::Multiplier(r as u32));
+                    parts.push(b.ar.mul(row[a], lambda));
+                }
+            }
+            let rest = b.ar.sum(parts);
+            let g = after(&mut b, rest, &mut ms, &mut mr);
             let g = b.ar.neg(g);
             rhs[a] = b.bind(g);
         }

@@ -288,7 +288,7 @@ pub enum StmtKind {
         /// Overrides.
         items: Vec<Assign>,
     },
-    /// `constrain NAME: lhs = rhs`.
+    /// `constrain NAME: lhs = rhs [in FRAME]`.
     Constrain {
         /// Constraint name.
         name: Name,
@@ -296,6 +296,16 @@ pub enum StmtKind {
         lhs: Expr,
         /// Right side.
         rhs: Expr,
+        /// The frame whose basis a vector constraint is resolved in (and its
+        /// reaction reported in); `None`: the Newtonian frame.
+        frame: Option<Name>,
+    },
+    /// `limit NAME(coordinate = Q, lower = ..., upper = ..., stiffness = ..., damping = ...)`.
+    Limit {
+        /// Limit name.
+        name: Name,
+        /// Keyword arguments.
+        args: Vec<Assign>,
     },
     /// `actuator NAME(key = value, ...)`.
     Actuator {

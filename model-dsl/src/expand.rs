@@ -98,8 +98,14 @@ fn stmt_kind(kind: StmtKind, env: &Env, d: &mut Diagnostics) -> StmtKind {
         StmtKind::Parameters { name: nm, name_span, items } => {
             StmtKind::Parameters { name: nm, name_span, items: items.iter().map(|x| a(x, d)).collect() }
         }
-        StmtKind::Constrain { name: nm, lhs, rhs } => {
-            StmtKind::Constrain { name: n(&nm, d), lhs: expr(&lhs, env, d), rhs: expr(&rhs, env, d) }
+        StmtKind::Constrain { name: nm, lhs, rhs, frame } => StmtKind::Constrain {
+            name: n(&nm, d),
+            lhs: expr(&lhs, env, d),
+            rhs: expr(&rhs, env, d),
+            frame: frame.as_ref().map(|f| n(f, d)),
+        },
+        StmtKind::Limit { name: nm, args } => {
+            StmtKind::Limit { name: n(&nm, d), args: args.iter().map(|x| a(x, d)).collect() }
         }
         StmtKind::Actuator { name: nm, args } => {
             StmtKind::Actuator { name: n(&nm, d), args: args.iter().map(|x| a(x, d)).collect() }

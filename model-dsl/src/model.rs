@@ -95,6 +95,8 @@ pub struct Model {
     pub loads: Vec<Load>,
     /// Workless constraints, always enforced.
     pub constraints: Vec<Constraint>,
+    /// One-sided stops on coordinates.
+    pub limits: Vec<Limit>,
     /// Locks that variants may hold.
     pub locks: Vec<Lock>,
     /// Constraint variants (at least one).
@@ -343,6 +345,12 @@ pub enum Load {
 }
 
 /// A workless constraint, enforced in every variant.
+///
+/// Its reaction is one multiplier per residual: the generalized force
+/// `Σ λₖ ∂ṙₖ/∂u` that keeps `rₖ = 0`. For a vector constraint `X> = Y>`
+/// resolved in frame `F` (`rₖ = (X - Y)·Fₖ`), `λₖ` is the `Fₖ` component of
+/// the force (or torque) the constraint applies at the tip of `X`: for
+/// `P_A_B> = 0>`, the force on `B`, its opposite acting on `A`.
 #[derive(Clone, Debug)]
 pub struct Constraint {
     /// Name.
@@ -351,6 +359,39 @@ pub struct Constraint {
     pub kind: ConstraintKind,
     /// The scalar residuals that must be zero.
     pub residuals: Vec<Expr>,
+    /// Dimensions of the residuals.
+    pub dims: Dims,
+    /// Dimensions of each multiplier (a force for a position, a torque for
+    /// an angle).
+    pub reaction_dims: Dims,
+    /// The outputs that report the multipliers, one per residual.
+    pub reaction_outputs: Vec<String>,
+    /// For a vector constraint `X> = Y>`: the vector `X> - Y>` and the frame
+    /// it is resolved in (`residuals[k] = (X> - Y>)·frameₖ`); the kinematic
+    /// rate of this vector (positions differentiated as point velocities)
+    /// gives the partial velocities of the points it joins, so reactions
+    /// exposed by auxiliary speeds see the constraint's force.
+    pub vector: Option<(VecExpr, FrameId)>,
+}
+
+/// A one-sided stop on a coordinate: beyond a bound, a spring (and damper)
+/// pushes back with generalized force `-k·(q - upper) - c·q'` above `upper`,
+/// `k·(lower - q) - c·q'` below `lower`; zero between. Its spring energy
+/// counts in `pe()`, its damping in `power()`.
+#[derive(Clone, Debug)]
+pub struct Limit {
+    /// Name.
+    pub name: String,
+    /// The coordinate it stops.
+    pub coordinate: CoordId,
+    /// Lower bound (constant), if any.
+    pub lower: Option<Expr>,
+    /// Upper bound (constant), if any.
+    pub upper: Option<Expr>,
+    /// Stiffness of the stop (constant, > 0).
+    pub stiffness: Expr,
+    /// Damping while engaged (constant), if any.
+    pub damping: Option<Expr>,
 }
 
 /// Kinds of constraint.
@@ -513,6 +554,14 @@ pub enum Expr {
     InputDot(InputId, u8),
     /// An unknown reaction.
     Reaction(ReactionId),
+    /// The multiplier of residual `row` of constraint `constraint` (only
+    /// the outputs that report a constraint's reaction use it).
+    ConstraintReaction {
+        /// Index into [`Model::constraints`].
+        constraint: u32,
+        /// Residual index within it.
+        row: u8,
+    },
     /// A named scalar.
     Scalar(ScalarId),
     /// Negation.
@@ -635,6 +684,8 @@ pub struct ModelSpans {
     pub outputs: Vec<crate::Span>,
     /// Constraints.
     pub constraints: Vec<crate::Span>,
+    /// Limits.
+    pub limits: Vec<crate::Span>,
     /// Actuators.
     pub actuators: Vec<crate::Span>,
 }

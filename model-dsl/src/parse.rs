@@ -355,7 +355,13 @@ impl Cx {
                 let name = self.name(it.next().expect("name"));
                 let lhs = self.expr(it.next().expect("lhs"));
                 let rhs = self.expr(it.next().expect("rhs"));
-                StmtKind::Constrain { name, lhs, rhs }
+                let frame = it.nth(1).map(|f| self.name(f));
+                StmtKind::Constrain { name, lhs, rhs, frame }
+            }
+            Rule::limit_stmt => {
+                let _kw = it.next();
+                let name = self.name(it.next().expect("name"));
+                StmtKind::Limit { name, args: it.map(|a| self.assign(a)).collect() }
             }
             Rule::actuator_stmt => {
                 let _kw = it.next();

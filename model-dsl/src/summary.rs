@@ -30,6 +30,9 @@ pub fn summary(m: &Model) -> String {
     if !m.constraints.is_empty() {
         let _ = writeln!(s, "  constraints  {:>3}: {}", m.constraints.len(), names(m.constraints.iter().map(|c| c.name.as_str()).collect()));
     }
+    if !m.limits.is_empty() {
+        let _ = writeln!(s, "  limits       {:>3}: {}", m.limits.len(), names(m.limits.iter().map(|l| l.name.as_str()).collect()));
+    }
     if !m.locks.is_empty() {
         let _ = writeln!(s, "  locks        {:>3}:", m.locks.len());
         for l in &m.locks {

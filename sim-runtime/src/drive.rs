@@ -38,6 +38,7 @@ use crate::integrate::{
     RhsError, Ros34Pw2, Ros34Pw2Options, StopReason,
 };
 use crate::muscle::{Eccentric, Muscle, Window};
+use crate::constraints::{CONSISTENCY_TOLERANCE, ConstraintError, ConstraintSet};
 use crate::controls::control_names;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -183,6 +184,9 @@ pub struct DriveResult {
     pub rhs_evals: usize,
     /// Per watched range (see [`Drive::watch`]): smallest and largest value over the run.
     pub ranges: Vec<(f64, f64)>,
+    /// Largest violation of a configuration constraint over the accepted
+    /// steps, after projection, in the constraint's unit (0 without any).
+    pub constraint_residual: f64,
 }
 
 /// Why a run could not be set up or simulated.
@@ -217,6 +221,23 @@ pub enum DriveError {
     /// Bad controls.
     #[error("{0}")]
     Controls(String),
+    /// The start violates a constraint.
+    #[error("the initial state violates {row} by {residual:.3e} {unit} at the {level} level (tolerance {tolerance:.0e}); start from a consistent state (`gsim assemble`)")]
+    Inconsistent {
+        /// The worst row, named.
+        row: String,
+        /// `position` or `velocity`.
+        level: &'static str,
+        /// Its residual.
+        residual: f64,
+        /// Its unit (per second at the velocity level of a configuration constraint).
+        unit: String,
+        /// The tolerance.
+        tolerance: f64,
+    },
+    /// The constraints cannot be used at the start (singular, not finite).
+    #[error(transparent)]
+    Constraints(#[from] ConstraintError),
 }
 
 /// A model prepared for driven runs with fixed constants (one golfer and
@@ -233,6 +254,10 @@ pub struct Drive<'a> {
     stop: Option<usize>,
     t_max: f64,
     ranges: Vec<Vec<(usize, f64)>>,
+    /// `[q, u]` at t = 0 (dependent speeds are set from their locks).
+    initial: Vec<f64>,
+    /// `(coordinate, bound)` of every finite joint-limit bound.
+    limits: Vec<(usize, f64)>,
 }
 
 impl<'a> Drive<'a> {
@@ -275,6 +300,16 @@ impl<'a> Drive<'a> {
             Some(name) => Some(info.kinematic_output(name).ok_or_else(|| unknown("kinematic output", name))?),
             None => None,
         };
+        let limits = info
+            .limits
+            .iter()
+            .enumerate()
+            .flat_map(|(i, l)| {
+                let b = &aux[layout.limit_bounds + 2 * i..layout.limit_bounds + 2 * i + 2];
+                [(l.coordinate, b[0]), (l.coordinate, b[1])]
+            })
+            .filter(|(_, b)| b.is_finite())
+            .collect();
         if !(rules.t_max.is_finite() && rules.t_max > 0.0) {
             return Err(DriveError::Controls(format!("t_max must be a time > 0 s, not {}", rules.t_max)));
         }
@@ -290,7 +325,28 @@ impl<'a> Drive<'a> {
             stop,
             t_max: rules.t_max,
             ranges: Vec::new(),
+            initial: info.initial_q.iter().chain(&info.initial_u).copied().collect(),
+            limits,
         })
+    }
+
+    /// Starts every run at `y = [q, u]` instead of the model's initial
+    /// values (an assembled state, say).
+    pub fn with_initial_state(mut self, y: Vec<f64>) -> Result<Drive<'a>, DriveError> {
+        if y.len() != self.initial.len() {
+            return Err(DriveError::Controls(format!("an initial state of {} values, the model has {}", y.len(), self.initial.len())));
+        }
+        if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+            let name = self.info.coordinates.iter().chain(&self.info.speeds).nth(i).cloned().unwrap_or_default();
+            return Err(DriveError::Controls(format!("the initial value of `{name}` is not finite")));
+        }
+        self.initial = y;
+        Ok(self)
+    }
+
+    /// The state every run starts from, before the locks set the dependent speeds.
+    pub fn initial_state(&self) -> &[f64] {
+        &self.initial
     }
 
     /// The model.
@@ -365,11 +421,12 @@ impl<'a> Drive<'a> {
         let windows = self.windows(controls)?;
         let info = self.info;
         let n = info.coordinates.len() + info.speeds.len();
-        let mut y: Vec<f64> = info.initial_q.iter().chain(&info.initial_u).copied().collect();
+        let mut y = self.initial.clone();
         let mut held: Vec<bool> = (0..info.locks.len()).map(|l| info.variants[info.initial_variant].locks.contains(&l)).collect();
         let mut dyns = Dynamics::new(self, &windows, info.initial_variant);
         // Dependent speeds take their lock values.
         dyns.set_dependent_speeds(0.0, &mut y, &held);
+        dyns.check_start(&y, &held)?;
         let mut result = DriveResult {
             stop: None,
             t_end: 0.0,
@@ -378,6 +435,7 @@ impl<'a> Drive<'a> {
             steps: 0,
             rhs_evals: 0,
             ranges: vec![(f64::INFINITY, f64::NEG_INFINITY); self.ranges.len()],
+            constraint_residual: 0.0,
         };
         let mut breakpoints: Vec<f64> = windows.iter().flat_map(|w| [w.onset, w.stop]).collect();
         breakpoints.extend(self.release.iter().flatten().map(|r| r.not_before));
@@ -449,7 +507,7 @@ impl<'a> Drive<'a> {
                         t = te;
                         self.breakpoint(&mut dyns, &windows, t, &y, &mut held);
                     }
-                    SegmentEvent::Kink => t = te,
+                    SegmentEvent::Kink | SegmentEvent::Limit => t = te,
                 },
                 StopReason::Reached => {
                     t = t_next;
@@ -462,6 +520,7 @@ impl<'a> Drive<'a> {
             }
         }
         result.rhs_evals = dyns.evals;
+        result.constraint_residual = dyns.residual_max;
         Ok(result)
     }
 
@@ -554,6 +613,17 @@ impl<'a> Drive<'a> {
                     .with_tolerance(EVENT_TOLERANCE),
             );
         }
+        // A coordinate reaching a joint limit's bound: the stop's force has a
+        // kink there.
+        for &(q, bound) in &self.limits {
+            kinds.push(SegmentEvent::Limit);
+            events.push(
+                Event::new(move |_: &mut Dynamics<'s, 'a>, _t: f64, y: &[f64]| y[q] - bound)
+                    .with_direction(Direction::Either)
+                    .with_terminal(true)
+                    .with_tolerance(EVENT_TOLERANCE),
+            );
+        }
         for (a, m) in self.muscles.iter().enumerate() {
             if !windows[a].on_after(t) {
                 continue;
@@ -622,27 +692,31 @@ impl<'a> Drive<'a> {
     }
 
     fn integration_error(&self, e: IntegrationError) -> DriveError {
-        let info = self.info;
-        let name = |i: usize| {
-            info.coordinates.iter().chain(&info.speeds).nth(i).cloned().unwrap_or_else(|| format!("state {i}"))
-        };
-        let t = match &e {
-            IntegrationError::StepSizeUnderflow { t, .. }
-            | IntegrationError::TooManyHalvings { t, .. }
-            | IntegrationError::NonFinite { t, .. }
-            | IntegrationError::TooManySteps { t, .. }
-            | IntegrationError::Rhs { t, .. }
-            | IntegrationError::NonFiniteEvent { t, .. } => *t,
-            _ => f64::NAN,
-        };
-        let message = match &e {
-            IntegrationError::NonFinite { index, quantity, .. } => {
-                format!("{quantity:?} of `{}` is not finite (singular equations, or a motion gone wild)", name(*index)).to_lowercase()
-            }
-            other => other.to_string(),
-        };
-        DriveError::Integration { t, message }
+        integration_error(self.info, e)
     }
+}
+
+/// A driver's error for an integrator's, naming the state variable.
+pub(crate) fn integration_error(info: &ModelInfo, e: IntegrationError) -> DriveError {
+    let name = |i: usize| {
+        info.coordinates.iter().chain(&info.speeds).nth(i).cloned().unwrap_or_else(|| format!("state {i}"))
+    };
+    let t = match &e {
+        IntegrationError::StepSizeUnderflow { t, .. }
+        | IntegrationError::TooManyHalvings { t, .. }
+        | IntegrationError::NonFinite { t, .. }
+        | IntegrationError::TooManySteps { t, .. }
+        | IntegrationError::Rhs { t, .. }
+        | IntegrationError::NonFiniteEvent { t, .. } => *t,
+        _ => f64::NAN,
+    };
+    let message = match &e {
+        IntegrationError::NonFinite { index, quantity, .. } => {
+            format!("{quantity:?} of `{}` is not finite (singular equations, or a motion gone wild)", name(*index)).to_lowercase()
+        }
+        other => other.to_string(),
+    };
+    DriveError::Integration { t, message }
 }
 
 /// Time tolerance of every event location (s).
@@ -657,6 +731,8 @@ enum SegmentEvent {
     Release(usize),
     /// A muscle's force–velocity factor has a kink.
     Kink,
+    /// A coordinate reaches a joint limit's bound (the stop's force has a kink).
+    Limit,
 }
 
 /// The model's equations in one variant with the muscles applied: the ODE.
@@ -680,6 +756,10 @@ struct Dynamics<'s, 'a> {
     /// the segment's own one-sided limit. `None` outside an integration
     /// (recorded rows): on or off as at `t` itself.
     segment_start: Option<f64>,
+    /// The model's closed loops, projected after every accepted step.
+    constraints: ConstraintSet<'a>,
+    /// Largest position residual after projection so far.
+    residual_max: f64,
 }
 
 impl<'s, 'a> Dynamics<'s, 'a> {
@@ -702,6 +782,8 @@ impl<'s, 'a> Dynamics<'s, 'a> {
             last_rhs: None,
             last_y: vec![0.0; info.coordinates.len() + info.speeds.len()],
             segment_start: None,
+            constraints: ConstraintSet::new(drive.system, &drive.constants),
+            residual_max: 0.0,
         }
     }
 
@@ -776,6 +858,41 @@ impl<'s, 'a> Dynamics<'s, 'a> {
     }
 }
 
+impl Dynamics<'_, '_> {
+    /// Refuses a start off the constraints (or where they are singular).
+    fn check_start(&mut self, y: &[f64], held: &[bool]) -> Result<(), DriveError> {
+        if self.constraints.is_empty() {
+            return Ok(());
+        }
+        let r = self.constraints.residuals(0.0, y);
+        let info = self.drive.info;
+        if let Some(row) = r.position_row.filter(|_| !(r.position <= CONSISTENCY_TOLERANCE)) {
+            return Err(DriveError::Inconsistent {
+                row: self.constraints.position_row_name(row).to_string(),
+                level: "position",
+                residual: r.position,
+                unit: self.constraints.position_row_unit(row).to_string(),
+                tolerance: CONSISTENCY_TOLERANCE,
+            });
+        }
+        if let Some(row) = r.velocity_row.filter(|_| !(r.velocity <= CONSISTENCY_TOLERANCE)) {
+            return Err(DriveError::Inconsistent {
+                row: self.constraints.velocity_row_name(row).to_string(),
+                level: "velocity",
+                residual: r.velocity,
+                unit: "(per second)".to_string(),
+                tolerance: CONSISTENCY_TOLERANCE,
+            });
+        }
+        let locks: Vec<usize> = (0..held.len()).filter(|&l| held[l]).collect();
+        let all_q = vec![true; info.coordinates.len()];
+        let all_u = vec![true; info.speeds.len()];
+        self.constraints.check_rank(0.0, y, &all_q, &all_u, &locks)?;
+        self.residual_max = r.position;
+        Ok(())
+    }
+}
+
 impl OdeSystem for Dynamics<'_, '_> {
     fn dim(&self) -> usize {
         self.drive.info.coordinates.len() + self.drive.info.speeds.len()
@@ -787,17 +904,28 @@ impl OdeSystem for Dynamics<'_, '_> {
         dydt.copy_from_slice(&self.out[..y.len()]);
         Ok(())
     }
+
+    fn projects(&self) -> bool {
+        !self.constraints.is_empty()
+    }
+
+    fn project(&mut self, t: f64, y: &mut [f64]) -> Result<bool, RhsError> {
+        let locks = &self.drive.info.variants[self.variant].locks;
+        let p = self.constraints.project(t, y, locks).map_err(|e| RhsError::new(e.to_string()))?;
+        self.residual_max = self.residual_max.max(p.position_residual);
+        Ok(p.moved)
+    }
 }
 
 /// One integrator of the chosen method, reused across segments.
-enum Integ {
+pub(crate) enum Integ {
     Rosenbrock(Ros34Pw2),
     DormandPrince(DormandPrince54),
     KuttaMerson(KuttaMerson),
 }
 
 impl Integ {
-    fn new(m: Method, n: usize) -> Integ {
+    pub(crate) fn new(m: Method, n: usize) -> Integ {
         match m {
             Method::Rosenbrock { rtol, atol } => {
                 Integ::Rosenbrock(Ros34Pw2::new(n, Ros34Pw2Options { rtol, atol, warm_restart: true, ..Default::default() }))
@@ -809,7 +937,7 @@ impl Integ {
         }
     }
 
-    fn solve<'e, S: OdeSystem>(
+    pub(crate) fn solve<'e, S: OdeSystem>(
         &mut self,
         sys: &mut S,
         t0: f64,

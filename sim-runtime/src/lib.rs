@@ -5,11 +5,15 @@
 //! `gsim-golf` crate) or any other caller says which outputs, locks and
 //! actuators matter, by name.
 
+pub mod constraints;
 pub mod controls;
 pub mod drive;
+pub mod eval;
 pub mod integrate;
 pub mod muscle;
 pub mod optimize;
 pub mod record;
+pub mod simulate;
+pub mod state;
 
 pub use gsim_system as system;

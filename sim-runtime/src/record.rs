@@ -3,9 +3,9 @@
 //! every output and the state derivative; and the time series as CSV (one
 //! column per state, input, reaction and output, units in the header).
 
-use crate::drive::{Drive, DriveResult};
+use crate::drive::{Drive, DriveResult, Sample};
 use crate::muscle::Window;
-use gsim_system::{ModelInfo, Scratch};
+use gsim_system::{ModelInfo, Scratch, System};
 use std::path::Path;
 
 /// One recorded step with everything evaluated: inputs applied, full outputs.
@@ -27,22 +27,29 @@ pub struct Row {
     pub ydot: Vec<f64>,
 }
 
-/// Evaluates every recorded step of a run (and its stop state).
+/// Evaluates every recorded step of a driven run (and its stop state).
 pub fn rows(drive: &Drive<'_>, windows: &[Window], result: &DriveResult) -> Vec<Row> {
-    let sys = drive.system();
-    let info = drive.info();
-    let mut scratch = Scratch::for_system(sys);
-    let n = info.coordinates.len() + info.speeds.len();
-    let mut samples: Vec<(f64, usize, Vec<f64>)> = result.trajectory.iter().map(|s| (s.t, s.variant, s.y.clone())).collect();
-    if let Some(imp) = &result.stop {
-        if samples.last().is_none_or(|s| s.0 < imp.t) {
-            samples.push((imp.t, imp.variant, imp.y.clone()));
+    let mut samples: Vec<Sample> = result.trajectory.clone();
+    if let Some(stop) = &result.stop {
+        if samples.last().is_none_or(|s| s.t < stop.t) {
+            samples.push(Sample { t: stop.t, y: stop.y.clone(), variant: stop.variant });
         }
     }
+    evaluate(drive.system(), &samples, |t, y| drive.inputs_at(windows, t, y))
+}
+
+/// Evaluates recorded steps: `inputs_at(t, y)` gives the input vector
+/// `[t, q, u, constants, inputs]` there (the muscles applied, or constant
+/// inputs); held inputs take their holding torques.
+pub fn evaluate(sys: &dyn System, samples: &[Sample], inputs_at: impl Fn(f64, &[f64]) -> Vec<f64>) -> Vec<Row> {
+    let info = sys.info();
+    let mut scratch = Scratch::for_system(sys);
+    let n = info.coordinates.len() + info.speeds.len();
     samples
-        .into_iter()
-        .map(|(t, variant, y)| {
-            let mut x = drive.inputs_at(windows, t, &y);
+        .iter()
+        .map(|s| {
+            let (t, variant, y) = (s.t, s.variant, &s.y);
+            let mut x = inputs_at(t, y);
             let mut out = vec![0.0; info.full_len(variant)];
             sys.full(variant, &x, &mut scratch, &mut out);
             let locks = &info.variants[variant].locks;
@@ -54,7 +61,7 @@ pub fn rows(drive: &Drive<'_>, windows: &[Window], result: &DriveResult) -> Vec<
             Row {
                 t,
                 variant,
-                y,
+                y: y.clone(),
                 inputs: x[info.inputs_offset()..].to_vec(),
                 outputs: out[o0..].to_vec(),
                 reactions: out[r0..o0].to_vec(),

@@ -18,7 +18,7 @@ use std::collections::HashMap;
 /// Names that cannot be declared.
 const RESERVED: &[&str] = &[
     "t", "pi", "end", "for", "include", "redefine", "held", "by", "true", "false", "mass", "inertia", "lock",
-    "variant", "initial", "output", "parameters", "constrain", "actuator", "newtonian", "frames", "bodies",
+    "variant", "initial", "output", "parameters", "constrain", "actuator", "limit", "newtonian", "frames", "bodies",
     "points", "particles", "constants", "coordinates", "speeds", "auxiliary", "specified", "reactions",
 ];
 
@@ -41,6 +41,7 @@ pub(crate) enum Key {
     Variant(String),
     Actuator(String),
     Constraint(String),
+    Limit(String),
     Params(String),
     InitialVariant,
     Gravity,
@@ -64,6 +65,7 @@ impl Key {
             Key::Variant(n) => format!("variant `{n}`"),
             Key::Actuator(n) => format!("actuator `{n}`"),
             Key::Constraint(n) => format!("constraint `{n}`"),
+            Key::Limit(n) => format!("limit `{n}`"),
             Key::Params(n) => format!("parameter set `{n}`"),
             Key::InitialVariant => "the initial variant".to_string(),
             Key::Gravity => "gravity".to_string(),
@@ -196,6 +198,7 @@ impl Checker<'_> {
             StmtKind::Parameters { name, .. } => vec![Key::Params(name.clone())],
             StmtKind::Constrain { name, .. } => vec![Key::Constraint(s(name))],
             StmtKind::Actuator { name, .. } => vec![Key::Actuator(s(name))],
+            StmtKind::Limit { name, .. } => vec![Key::Limit(s(name))],
             StmtKind::Kindiff { coord, .. } => vec![Key::Kin(s(coord))],
             StmtKind::AssignScalar(a) => vec![Key::Scalar(s(&a.name))],
             StmtKind::AssignDyadic(a) => vec![Key::Dyadic(s(&a.name))],

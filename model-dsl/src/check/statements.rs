@@ -145,7 +145,8 @@ impl Checker<'_> {
                 }
             }
             StmtKind::Parameters { name, name_span, items } => self.parameters(name, *name_span, items),
-            StmtKind::Constrain { name, lhs, rhs } => self.constrain(name, lhs, rhs, stmt.span),
+            StmtKind::Constrain { name, lhs, rhs, frame } => self.constrain(name, lhs, rhs, frame.as_ref(), stmt.span),
+            StmtKind::Limit { name, args } => self.limit(name, args, stmt.span),
             StmtKind::Actuator { name, args } => self.actuator(name, args, stmt.span),
         }
     }
@@ -179,6 +180,7 @@ impl Checker<'_> {
             Expr::SpeedDot(s) => Deps::set(&mut d.speed_dot, &m.speeds[s.index()].name),
             Expr::Input(i) | Expr::InputDot(i, _) => Deps::set(&mut d.input, &m.inputs[i.index()].name),
             Expr::Reaction(r) => Deps::set(&mut d.reaction, &m.reactions[r.index()].name),
+            Expr::ConstraintReaction { constraint, .. } => Deps::set(&mut d.reaction, &m.constraints[*constraint as usize].name),
             Expr::Scalar(s) => self.deps_s(&m.scalars[s.index()].expr, d, depth + 1),
             Expr::Neg(x) => self.deps_s(x, d, depth + 1),
             Expr::Add(a, b) | Expr::Sub(a, b) | Expr::Mul(a, b) | Expr::Div(a, b) | Expr::Pow(a, b) => {
@@ -601,24 +603,36 @@ impl Checker<'_> {
         self.model.parameter_sets.push(ParameterSet { name: name.to_string(), values });
     }
 
-    fn constrain(&mut self, name: &ast::Name, lhs: &ast::Expr, rhs: &ast::Expr, span: Span) {
+    fn constrain(&mut self, name: &ast::Name, lhs: &ast::Expr, rhs: &ast::Expr, frame: Option<&ast::Name>, span: Span) {
         let l = self.lower(lhs);
         let r = self.lower(rhs);
-        let (Some(l), Some(r)) = (l, r) else { return };
-        let residuals = match (l, r) {
+        let basis = match frame {
+            None => Some(self.newtonian.unwrap_or(FrameId(0))),
+            Some(f) => {
+                let e = ast::Expr { kind: ExprKind::Name(f.clone()), span: f.span };
+                self.frame_arg(&e)
+            }
+        };
+        let (Some(l), Some(r), Some(basis)) = (l, r, basis) else { return };
+        let (residuals, dims, vector) = match (l, r) {
             (Value::Scalar(a, da), Value::Scalar(b, db)) => {
                 if da != db && !super::lower::is_zero_literal(lhs) && !super::lower::is_zero_literal(rhs) {
                     return self.error(span, format!("units don't match: {da} and {db}"));
                 }
-                vec![Expr::Sub(Box::new(a), Box::new(b))]
+                if let Some(f) = frame {
+                    return self.error(f.span, "a scalar constraint has no components: `in FRAME` resolves vector constraints");
+                }
+                let dims = if super::lower::is_zero_literal(lhs) { db } else { da };
+                (vec![Expr::Sub(Box::new(a), Box::new(b))], dims, None)
             }
             (Value::Vector(a, da), Value::Vector(b, db)) => {
                 if da != db && !matches!(a, VecExpr::Zero) && !matches!(b, VecExpr::Zero) {
                     return self.error(span, format!("units don't match: {da} and {db}"));
                 }
+                let dims = if matches!(a, VecExpr::Zero) { db } else { da };
                 let diff = VecExpr::Sub(Box::new(a), Box::new(b));
-                let n = self.newtonian.unwrap_or(FrameId(0));
-                (0..3).map(|k| Expr::Dot(Box::new(diff.clone()), Box::new(VecExpr::Basis(n, k)))).collect()
+                let residuals = (0..3).map(|k| Expr::Dot(Box::new(diff.clone()), Box::new(VecExpr::Basis(basis, k)))).collect();
+                (residuals, dims, Some((diff, basis)))
             }
             _ => return self.error(span, "both sides of a constraint must be scalars, or both vectors"),
         };
@@ -631,8 +645,102 @@ impl Checker<'_> {
         } else {
             ConstraintKind::Configuration
         };
-        self.model.constraints.push(Constraint { name: name.as_str().to_string(), kind, residuals });
+        // The multiplier's unit: the power of the reaction over the rate of
+        // the residual it keeps at zero (a force for a length, a torque for
+        // an angle).
+        let rate = match kind {
+            ConstraintKind::Configuration => dims.div(Dims::TIME),
+            ConstraintKind::Motion => dims,
+        };
+        let reaction_dims = Dims::TORQUE.div(Dims::TIME).div(rate);
+        let letter = if reaction_dims == Dims::FORCE {
+            "F"
+        } else if reaction_dims == Dims::TORQUE {
+            "T"
+        } else {
+            "R"
+        };
+        let n = name.as_str();
+        let reaction_outputs: Vec<String> = if residuals.len() == 1 {
+            vec![format!("{n}_{letter}")]
+        } else {
+            (1..=residuals.len()).map(|k| format!("{n}_{letter}{k}")).collect()
+        };
+        let ci = self.model.constraints.len() as u32;
+        for (k, out) in reaction_outputs.iter().enumerate() {
+            self.model.outputs.push(Output { name: out.clone(), expr: Expr::ConstraintReaction { constraint: ci, row: k as u8 }, dims: reaction_dims });
+            self.spans.outputs.push(span);
+        }
+        self.model.constraints.push(Constraint { name: n.to_string(), kind, residuals, dims, reaction_dims, reaction_outputs, vector });
         self.spans.constraints.push(span);
+    }
+
+    fn limit(&mut self, name: &ast::Name, args: &[ast::Assign], span: Span) {
+        const KEYS: &[&str] = &["coordinate", "lower", "upper", "stiffness", "damping"];
+        let get = |k: &str| args.iter().find(|a| a.name.as_str() == k);
+        for a in args {
+            if !KEYS.contains(&a.name.as_str()) {
+                let hint = match crate::diag::suggest(a.name.as_str(), KEYS.iter().copied()) {
+                    Some(s) => format!("; did you mean `{s}`?"),
+                    None => format!(" (known: {})", KEYS.join(", ")),
+                };
+                self.error(a.name.span, format!("unknown limit setting `{}`{hint}", a.name.as_str()));
+            }
+            if args.iter().filter(|b| b.name.as_str() == a.name.as_str()).count() > 1 {
+                self.error(a.name.span, format!("`{}` is given twice", a.name.as_str()));
+            }
+        }
+        let (Some(coord_arg), Some(stiffness_arg)) = (get("coordinate"), get("stiffness")) else {
+            return self.error(span, format!("limit `{}` needs `coordinate = ...` and `stiffness = ...`", name.as_str()));
+        };
+        if get("lower").is_none() && get("upper").is_none() {
+            return self.error(span, format!("limit `{}` needs a bound: `lower = ...`, `upper = ...` or both", name.as_str()));
+        }
+        let coordinate = match &coord_arg.value.kind {
+            ExprKind::Name(n) => match self.scope.get(n.as_str()).map(|(e, _)| *e) {
+                Some(Entity::Coord(c)) => c,
+                _ => {
+                    let hint = self.did_you_mean(n.as_str(), |e| matches!(e, Entity::Coord(_)));
+                    return self.error(coord_arg.value.span, format!("a limit stops a coordinate; `{}` is not one{hint}", n.as_str()));
+                }
+            },
+            _ => return self.error(coord_arg.value.span, "`coordinate` must name a generalized coordinate"),
+        };
+        let q_dims = self.model.coordinates[coordinate.index()].dims;
+        // Generalized force per unit of the coordinate: N*m/rad for an angle, N/m for a length.
+        let force = Dims::TORQUE.div(q_dims);
+        let lower = get("lower").map(|a| self.constant_scalar(&a.value, q_dims, "`lower`"));
+        let upper = get("upper").map(|a| self.constant_scalar(&a.value, q_dims, "`upper`"));
+        let stiffness = self.constant_scalar(&stiffness_arg.value, force.div(q_dims), "`stiffness`");
+        let damping = get("damping").map(|a| self.constant_scalar(&a.value, force.div(q_dims).mul(Dims::TIME), "`damping`"));
+        let (Some(stiffness), Some(lower), Some(upper), Some(damping)) = (
+            stiffness,
+            lower.map_or(Some(None), |x| x.map(Some)),
+            upper.map_or(Some(None), |x| x.map(Some)),
+            damping.map_or(Some(None), |x| x.map(Some)),
+        ) else {
+            return;
+        };
+        // At the declared values: a positive stiffness, a non-negative
+        // damping, and a range that is not empty.
+        let value = |c: &Self, e: &Expr| c.const_value(e);
+        if let Some(k) = value(self, &stiffness) {
+            if !(k > 0.0) {
+                self.error(stiffness_arg.value.span, format!("a limit's stiffness must be positive, not {k}"));
+            }
+        }
+        if let (Some(c), Some(a)) = (damping.as_ref().and_then(|d| value(self, d)), get("damping")) {
+            if c < 0.0 {
+                self.error(a.value.span, format!("a limit's damping must not be negative, not {c}"));
+            }
+        }
+        if let (Some(lo), Some(hi)) = (lower.as_ref().and_then(|e| value(self, e)), upper.as_ref().and_then(|e| value(self, e))) {
+            if lo >= hi {
+                self.error(span, format!("limit `{}`: `lower` ({lo}) must be below `upper` ({hi})", name.as_str()));
+            }
+        }
+        self.model.limits.push(Limit { name: name.as_str().to_string(), coordinate, lower, upper, stiffness, damping });
+        self.spans.limits.push(span);
     }
 
     fn actuator(&mut self, name: &ast::Name, args: &[ast::Assign], span: Span) {

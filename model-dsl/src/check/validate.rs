@@ -26,6 +26,33 @@ impl Checker<'_> {
         self.validate_speeds();
         self.validate_reactions();
         self.validate_variants();
+        self.validate_output_names();
+    }
+
+    /// A constraint's reaction outputs (`NAME_F1`...) share the namespace of
+    /// the outputs the model writes: a clash is an error where the reaction
+    /// outputs are made (clashes between written outputs are found earlier).
+    fn validate_output_names(&mut self) {
+        let is_reaction = |o: &Output| matches!(o.expr, Expr::ConstraintReaction { .. });
+        let mut seen: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
+        for i in 0..self.model.outputs.len() {
+            let name = self.model.outputs[i].name.clone();
+            match seen.get(&name) {
+                Some(&first) if is_reaction(&self.model.outputs[first]) || is_reaction(&self.model.outputs[i]) => {
+                    let at = if is_reaction(&self.model.outputs[i]) { i } else { first };
+                    self.error(
+                        self.spans.outputs[at],
+                        format!(
+                            "output `{name}` is defined twice: a constraint reports its reaction as `NAME_F1`... (a force), `NAME_T1`... (a torque) or `NAME_R`; rename the constraint or the output"
+                        ),
+                    );
+                }
+                Some(_) => {}
+                None => {
+                    seen.insert(name, i);
+                }
+            }
+        }
     }
 
     fn validate_frames(&mut self, newtonian: FrameId) {

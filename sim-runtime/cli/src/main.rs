@@ -8,9 +8,8 @@
 //! `error: MESSAGE`; never a panic or a backtrace.
 
 mod bench;
-mod eval;
 mod golf;
-mod state;
+mod model;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
@@ -47,6 +46,48 @@ enum Command {
     },
     /// Print the Rust code generated for a model, formatted.
     Codegen {
+        /// The model file.
+        file: PathBuf,
+    },
+    /// Integrate a model from a state with its inputs held constant; CSV time series and SIM JSON.
+    Simulate {
+        /// The model file.
+        file: PathBuf,
+        /// Start (STATE JSON: time, coordinates, speeds, constants, inputs); default: the model's initial values.
+        #[arg(long)]
+        state: Option<PathBuf>,
+        /// Constraint variant, its locks held throughout; default: the model's initial variant.
+        #[arg(long)]
+        variant: Option<String>,
+        /// End time (s).
+        #[arg(long, default_value_t = 1.0)]
+        t_end: f64,
+        /// Write the time series (simulation.csv, units in the header) and SIM JSON (simulation.json) here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print SIM JSON.
+        #[arg(long)]
+        json: bool,
+        /// How the model runs (see `swing --help`).
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendArg,
+    },
+    /// Solve the configuration, then the velocity constraints from a guess; print a consistent STATE JSON.
+    Assemble {
+        /// The model file.
+        file: PathBuf,
+        /// The guess (STATE JSON); default: the model's initial values.
+        #[arg(long)]
+        state: Option<PathBuf>,
+        /// Coordinates and speeds to keep as given (comma-separated names).
+        #[arg(long, value_delimiter = ',')]
+        hold: Vec<String>,
+        /// Variant whose locks the speeds must satisfy; default: the model's initial variant.
+        #[arg(long)]
+        variant: Option<String>,
+    },
+    /// Build a model's compiled code into the cache (keyed by its text), so every command runs it compiled.
+    Compile {
         /// The model file.
         file: PathBuf,
     },
@@ -144,14 +185,19 @@ enum BackendArg {
     Compiled,
 }
 
-impl ScenarioArg {
-    fn load_options(&self) -> gsim_load::LoadOptions {
-        let backend = match self.backend {
+impl BackendArg {
+    fn choice(self) -> gsim_load::BackendChoice {
+        match self {
             BackendArg::Auto => gsim_load::BackendChoice::Auto,
             BackendArg::Interpreted => gsim_load::BackendChoice::Interpreted,
             BackendArg::Compiled => gsim_load::BackendChoice::Compiled,
-        };
-        gsim_load::LoadOptions { backend, ..gsim_load::LoadOptions::default() }
+        }
+    }
+}
+
+impl ScenarioArg {
+    fn load_options(&self) -> gsim_load::LoadOptions {
+        gsim_load::LoadOptions { backend: self.backend.choice(), progress: true, ..gsim_load::LoadOptions::default() }
     }
 
     fn study(&self) -> Result<gsim_golf::Study, Reported> {
@@ -249,8 +295,19 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Check { file } => check(&file),
-        Command::Eval { file, state, variant, compiled } => eval::run(&file, state.as_deref(), variant.as_deref(), compiled),
+        Command::Eval { file, state, variant, compiled } => model::eval(&file, state.as_deref(), variant.as_deref(), compiled),
         Command::Codegen { file } => codegen_cmd(&file),
+        Command::Simulate { file, state, variant, t_end, out, json, backend } => model::simulate(&model::SimulateArgs {
+            file: &file,
+            state: state.as_deref(),
+            variant: variant.as_deref(),
+            t_end,
+            out: out.as_deref(),
+            json,
+            backend,
+        }),
+        Command::Assemble { file, state, hold, variant } => model::assemble(&file, state.as_deref(), &hold, variant.as_deref()),
+        Command::Compile { file } => model::compile(&file),
         Command::Bench { json, scenario } => bench::run(&scenario, json),
         Command::Swing { who, controls, out, json, thesis_integrator } => {
             golf::swing(&who, controls.as_deref(), out.as_deref(), json, thesis_integrator)

@@ -25,7 +25,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 
 /// Version of the functions below and their signatures; the host refuses a
 /// library whose version differs. `gsim_abi_version` itself never changes.
-pub const GSIM_ABI_VERSION: u32 = 1;
+pub const GSIM_ABI_VERSION: u32 = 2;
 
 /// Status: the evaluation ran and wrote its outputs.
 pub const STATUS_OK: i32 = 0;
@@ -170,6 +170,8 @@ evaluations! {
     gsim_full, gsim_full_len, per_variant: true, len: |i, v| i.full_len(v), call: |m, v, x, s, o| m.full(v, x, s, o);
     gsim_aux, gsim_aux_len, per_variant: false, len: |i, _| i.aux_layout().len, call: |m, _, x, s, o| m.aux(x, s, o);
     gsim_kinematic, gsim_kinematic_len, per_variant: false, len: |i, _| i.kinematic_outputs.len(), call: |m, _, x, s, o| m.kinematic(x, s, o);
+    gsim_constraints, gsim_constraints_len, per_variant: false, len: |i, _| i.constraint_layout().len, call: |m, _, x, s, o| m.constraints(x, s, o);
+    gsim_energy, gsim_energy_len, per_variant: false, len: |_, _| 2, call: |m, _, x, s, o| m.energy(x, s, o);
 }
 
 // The generated module `model` follows.

@@ -5,7 +5,7 @@
 
 use crate::CacheEntry;
 use crate::ffi::{Exports, Library};
-use crate::shim::{AUX, EVALUATIONS, FULL, KINEMATIC, RHS, status_message};
+use crate::shim::{AUX, CONSTRAINTS, ENERGY, EVALUATIONS, FULL, KINEMATIC, RHS, status_message};
 use gsim_system::{ModelInfo, Scratch, System};
 use std::path::{Path, PathBuf};
 
@@ -102,6 +102,14 @@ impl System for DylibSystem {
 
     fn kinematic(&self, x: &[f64], _scratch: &mut Scratch, out: &mut [f64]) {
         self.evaluate(KINEMATIC, 0, x, out);
+    }
+
+    fn constraints(&self, x: &[f64], _scratch: &mut Scratch, out: &mut [f64]) {
+        self.evaluate(CONSTRAINTS, 0, x, out);
+    }
+
+    fn energy(&self, x: &[f64], _scratch: &mut Scratch, out: &mut [f64]) {
+        self.evaluate(ENERGY, 0, x, out);
     }
 
     fn backend(&self) -> &'static str {

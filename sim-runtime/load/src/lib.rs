@@ -453,6 +453,12 @@ impl System for Static {
     fn kinematic(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
         self.0.kinematic(x, scratch, out);
     }
+    fn constraints(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
+        self.0.constraints(x, scratch, out);
+    }
+    fn energy(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
+        self.0.energy(x, scratch, out);
+    }
     fn backend(&self) -> &'static str {
         self.0.backend()
     }

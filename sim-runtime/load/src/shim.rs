@@ -11,7 +11,7 @@ use gsim_system::ModelInfo;
 
 /// Version of the exported functions and their signatures. Must equal
 /// `GSIM_ABI_VERSION` in `shim/shim.rs` (a unit test checks).
-pub const ABI_VERSION: u32 = 1;
+pub const ABI_VERSION: u32 = 2;
 
 /// Source of the shim (the crate root of every compiled model library).
 pub(crate) const SHIM_SOURCE: &str = include_str!("../shim/shim.rs");
@@ -43,9 +43,13 @@ pub(crate) const FULL: usize = 1;
 pub(crate) const AUX: usize = 2;
 /// Index of `kinematic`.
 pub(crate) const KINEMATIC: usize = 3;
+/// Index of `constraints`.
+pub(crate) const CONSTRAINTS: usize = 4;
+/// Index of `energy`.
+pub(crate) const ENERGY: usize = 5;
 
 /// Every evaluation, in the order of `evaluations!` in the shim.
-pub(crate) const EVALUATIONS: [Evaluation; 4] = [
+pub(crate) const EVALUATIONS: [Evaluation; 6] = [
     Evaluation { name: "rhs", symbol: b"gsim_rhs\0", len_symbol: b"gsim_rhs_len\0", per_variant: true, len: |i, v| i.rhs_len(v) },
     Evaluation { name: "full", symbol: b"gsim_full\0", len_symbol: b"gsim_full_len\0", per_variant: true, len: |i, v| i.full_len(v) },
     Evaluation { name: "aux", symbol: b"gsim_aux\0", len_symbol: b"gsim_aux_len\0", per_variant: false, len: |i, _| i.aux_layout().len },
@@ -56,6 +60,14 @@ pub(crate) const EVALUATIONS: [Evaluation; 4] = [
         per_variant: false,
         len: |i, _| i.kinematic_outputs.len(),
     },
+    Evaluation {
+        name: "constraints",
+        symbol: b"gsim_constraints\0",
+        len_symbol: b"gsim_constraints_len\0",
+        per_variant: false,
+        len: |i, _| i.constraint_layout().len,
+    },
+    Evaluation { name: "energy", symbol: b"gsim_energy\0", len_symbol: b"gsim_energy_len\0", per_variant: false, len: |_, _| 2 },
 ];
 
 /// The statuses an evaluation returns: code, name in the shim, meaning.

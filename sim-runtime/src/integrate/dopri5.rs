@@ -469,6 +469,16 @@ impl Integrator for DormandPrince54 {
     fn stats(&self) -> Stats {
         self.stats
     }
+
+    fn replace_state<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &[f64]) -> Result<(), IntegrationError> {
+        // The interpolant gains the correction linearly over the step, so it
+        // still starts where the step started and now ends at `y`.
+        for i in 0..self.n {
+            self.rcont[1][i] += y[i] - self.y[i];
+        }
+        self.y.copy_from_slice(y);
+        super::system::eval_rhs(sys, self.t, y, &mut self.k1, &mut self.stats)
+    }
 }
 
 #[cfg(test)]

@@ -210,6 +210,8 @@ where
     let mut g_prev = vec![0.0; m];
     let mut g_new = vec![0.0; m];
     let mut ybuf = vec![0.0; n];
+    let projects = sys.projects();
+    let mut yproj = if projects { vec![0.0; n] } else { Vec::new() };
     let mut found: Vec<(f64, usize)> = Vec::with_capacity(m);
     for (i, ev) in events.iter_mut().enumerate() {
         g_prev[i] = eval_event(ev, i, sys, t0, y)?;
@@ -221,6 +223,19 @@ where
         if let Err(e) = integrator.step(sys) {
             y.copy_from_slice(integrator.y());
             return Err(e);
+        }
+        if projects {
+            yproj.copy_from_slice(integrator.y());
+            let t = integrator.t();
+            let moved = sys.project(t, &mut yproj).map_err(|source| IntegrationError::Rhs { t, source });
+            match moved {
+                Ok(true) => integrator.replace_state(sys, &yproj)?,
+                Ok(false) => {}
+                Err(e) => {
+                    y.copy_from_slice(integrator.y());
+                    return Err(e);
+                }
+            }
         }
         let ta = integrator.t_prev();
         let tb = integrator.t();

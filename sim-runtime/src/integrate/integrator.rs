@@ -63,6 +63,14 @@ pub trait Integrator {
     /// Accumulated statistics.
     fn stats(&self) -> Stats;
 
+    /// Replaces the current state (the end of the last accepted step) by
+    /// `y` — its projection onto a constraint manifold — and re-evaluates
+    /// what the method keeps of `f(t, y)` there, so the next step starts from
+    /// it. Methods whose dense output ends in `(y, f)` (ROS34PW2, Kutta–Merson)
+    /// then interpolate to the projected state; Dormand–Prince keeps the
+    /// interpolant of the step as taken.
+    fn replace_state<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &[f64]) -> Result<(), IntegrationError>;
+
     /// Integrates from `(t0, y)` to `t_end` with event location; see
     /// [`crate::integrate::solve`]. On return `y` holds the state at the
     /// stopping time.

@@ -622,6 +622,14 @@ impl Integrator for KuttaMerson {
         );
     }
 
+    fn replace_state<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &[f64]) -> Result<(), IntegrationError> {
+        self.y.copy_from_slice(y);
+        eval_rhs(sys, self.t, y, &mut self.f_end, &mut self.stats)?;
+        // The next step starts from the new state: its F0 is evaluated there.
+        self.f0.copy_from_slice(&self.f_end);
+        Ok(())
+    }
+
     fn stats(&self) -> Stats {
         self.stats
     }

@@ -693,6 +693,11 @@ impl Integrator for Ros34Pw2 {
     fn stats(&self) -> Stats {
         self.stats
     }
+
+    fn replace_state<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &[f64]) -> Result<(), IntegrationError> {
+        self.y.copy_from_slice(y);
+        eval_rhs(sys, self.t, y, &mut self.f0, &mut self.stats)
+    }
 }
 
 #[cfg(test)]

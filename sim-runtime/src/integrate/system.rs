@@ -40,6 +40,23 @@ pub trait OdeSystem {
         let _ = (t, y, jac);
         Ok(false)
     }
+
+    /// Whether [`OdeSystem::project`] can change a state (the default:
+    /// no). The driver skips projection for systems that say no.
+    fn projects(&self) -> bool {
+        false
+    }
+
+    /// Moves an accepted state `y` at `t` back onto the system's invariant
+    /// manifold (a multibody model's closed loops: position and velocity
+    /// constraints), in place; returns whether it changed `y`. The driver
+    /// [`crate::integrate::solve`] calls it after every accepted step, and
+    /// the step continues from the projected state. The default changes
+    /// nothing.
+    fn project(&mut self, t: f64, y: &mut [f64]) -> Result<bool, RhsError> {
+        let _ = (t, y);
+        Ok(false)
+    }
 }
 
 impl<S: OdeSystem + ?Sized> OdeSystem for &mut S {
@@ -51,6 +68,12 @@ impl<S: OdeSystem + ?Sized> OdeSystem for &mut S {
     }
     fn jacobian(&mut self, t: f64, y: &[f64], jac: &mut [f64]) -> Result<bool, RhsError> {
         (**self).jacobian(t, y, jac)
+    }
+    fn projects(&self) -> bool {
+        (**self).projects()
+    }
+    fn project(&mut self, t: f64, y: &mut [f64]) -> Result<bool, RhsError> {
+        (**self).project(t, y)
     }
 }
 

@@ -9,8 +9,11 @@
 //! - input `x = [t, q (n_q), u (n_u), constants (n_c), inputs (n_i)]`;
 //! - right-hand side `[q̇ (n_q), u̇ (n_u), holding torques of the variant]`;
 //! - full evaluation: the right-hand side, then reactions, then outputs;
-//! - auxiliary values `[actuator velocities, lock values, actuator parameters]`
-//!   (see [`ModelInfo::aux_layout`]).
+//! - auxiliary values `[actuator velocities, lock values, actuator
+//!   parameters, limit bounds]` (see [`ModelInfo::aux_layout`]);
+//! - constraint values `[position residuals, their Jacobian, the velocity
+//!   constraints' matrix and rest]` (see [`ModelInfo::constraint_layout`]);
+//! - energy `[kinetic, potential]`.
 //!
 //! Units are SI and radians. Calls never allocate: the caller owns a
 //! [`Scratch`] sized by [`System::scratch_len`].
@@ -50,6 +53,33 @@ pub struct ActuatorInfo {
     pub cutoff: bool,
     /// Has a duration control.
     pub has_duration: bool,
+}
+
+/// One `constrain` of the model: a group of scalar residuals.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConstraintInfo {
+    /// Name.
+    pub name: String,
+    /// A configuration constraint (`r(q, t) = 0`, held at position and
+    /// velocity level) or a motion constraint (on speeds only).
+    pub configuration: bool,
+    /// Number of scalar residuals.
+    pub rows: usize,
+    /// Unit of the residuals (SI, as text).
+    pub unit: String,
+    /// Indices (into the outputs) of the outputs that report each
+    /// residual's multiplier: the constraint's force or torque.
+    pub reaction_outputs: Vec<usize>,
+}
+
+/// One joint limit: a one-sided stop on a coordinate, whose bounds are in
+/// the auxiliary values ([`AuxLayout::limit_bounds`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LimitInfo {
+    /// Name.
+    pub name: String,
+    /// Index of the coordinate it stops.
+    pub coordinate: usize,
 }
 
 /// A named set of constant values.
@@ -100,6 +130,14 @@ pub struct ModelInfo {
     pub actuators: Vec<ActuatorInfo>,
     /// Parameter sets.
     pub parameter_sets: Vec<ParameterSetInfo>,
+    /// Auxiliary speeds: not state (always zero in the motion), named so
+    /// that a state file may mention them only as zero.
+    pub auxiliary_speeds: Vec<String>,
+    /// Constraints, in model order; their rows in this order are the rows of
+    /// [`System::constraints`].
+    pub constraints: Vec<ConstraintInfo>,
+    /// Joint limits.
+    pub limits: Vec<LimitInfo>,
     /// Units (SI, as text) of the coordinates, speeds, inputs, reactions and
     /// outputs, in that order of lists.
     pub units: Units,
@@ -129,6 +167,37 @@ pub struct AuxLayout {
     pub lock_values: usize,
     /// Actuator parameters `[peak, vmax, rise, shape]` per actuator start here.
     pub actuator_params: usize,
+    /// Limit bounds `[lower, upper]` per limit start here (an absent bound
+    /// is infinite).
+    pub limit_bounds: usize,
+    /// Total length.
+    pub len: usize,
+}
+
+/// Where the constraint values are ([`System::constraints`]): with `np`
+/// position residuals (the rows of the configuration constraints), `nv`
+/// velocity rows (every constraint's, in model order), `nq` coordinates and
+/// `nu` speeds,
+///
+/// - `r(q, t)`, the position residuals, at `position`;
+/// - `∂r/∂q`, `np × nq` row-major, at `jacobian`;
+/// - `A`, `nv × nu` row-major, at `velocity_matrix`, and `b`, `nv`, at
+///   `velocity_rest`: the velocity residuals are `A u + b` (for a
+///   configuration constraint `dr/dt`, for a motion constraint its residual).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConstraintLayout {
+    /// Position residuals (`np`).
+    pub n_position: usize,
+    /// Velocity rows (`nv`).
+    pub n_velocity: usize,
+    /// Offset of `r`.
+    pub position: usize,
+    /// Offset of `∂r/∂q`.
+    pub jacobian: usize,
+    /// Offset of `A`.
+    pub velocity_matrix: usize,
+    /// Offset of `b`.
+    pub velocity_rest: usize,
     /// Total length.
     pub len: usize,
 }
@@ -163,7 +232,19 @@ impl ModelInfo {
     pub fn aux_layout(&self) -> AuxLayout {
         let na = self.actuators.len();
         let nl = self.locks.len();
-        AuxLayout { velocities: 0, lock_values: na, actuator_params: na + nl, len: na + nl + 4 * na }
+        let limit_bounds = na + nl + 4 * na;
+        AuxLayout { velocities: 0, lock_values: na, actuator_params: na + nl, limit_bounds, len: limit_bounds + 2 * self.limits.len() }
+    }
+
+    /// Layout of the constraint values.
+    pub fn constraint_layout(&self) -> ConstraintLayout {
+        let np: usize = self.constraints.iter().filter(|c| c.configuration).map(|c| c.rows).sum();
+        let nv: usize = self.constraints.iter().map(|c| c.rows).sum();
+        let (nq, nu) = (self.coordinates.len(), self.speeds.len());
+        let jacobian = np;
+        let velocity_matrix = jacobian + np * nq;
+        let velocity_rest = velocity_matrix + nv * nu;
+        ConstraintLayout { n_position: np, n_velocity: nv, position: 0, jacobian, velocity_matrix, velocity_rest, len: velocity_rest + nv }
     }
 
     /// Index of a variant by name.
@@ -227,6 +308,15 @@ pub trait System: Send + Sync {
     /// The kinematic outputs ([`ModelInfo::kinematic_outputs`]) at `x`, a
     /// cheap evaluation for events and metrics.
     fn kinematic(&self, x: &[f64], scratch: &mut Scratch, out: &mut [f64]);
+
+    /// The constraints' residuals and Jacobians at `x` (length
+    /// [`ModelInfo::constraint_layout`]`.len`), for assembly, projection
+    /// and the residual reported by every run.
+    fn constraints(&self, x: &[f64], scratch: &mut Scratch, out: &mut [f64]);
+
+    /// `[kinetic energy, potential energy]` at `x` (the model's `ke()` and
+    /// `pe()`, springs and limits included).
+    fn energy(&self, x: &[f64], scratch: &mut Scratch, out: &mut [f64]);
 
     /// Which back end this is ("compiled" or "interpreted"), for reports.
     fn backend(&self) -> &'static str;
@@ -298,6 +388,53 @@ pub fn powi(x: f64, n: i32) -> f64 {
         }
     }
     if n < 0 { 1.0 / acc } else { acc }
+}
+
+/// The name among `candidates` that `name` most likely misspells: equal
+/// ignoring case, or within an edit distance of a third of its length
+/// (insertions, deletions, substitutions, adjacent transpositions), ties
+/// broken alphabetically. The model checker and the runtime's file readers
+/// both call it, so every "did you mean" reads alike.
+pub fn suggest<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
+    let lower = name.to_lowercase();
+    let mut best: Option<(usize, &str)> = None;
+    for c in candidates {
+        if c == name {
+            continue;
+        }
+        let d = if c.to_lowercase() == lower { 0 } else { edit_distance(&lower, &c.to_lowercase()) };
+        let limit = (name.chars().count().max(c.chars().count()) / 3).max(1);
+        if d <= limit && best.is_none_or(|(bd, bc)| d < bd || (d == bd && c < bc)) {
+            best = Some((d, c));
+        }
+    }
+    best.map(|(_, c)| c)
+}
+
+/// Optimal-string-alignment distance: insertions, deletions, substitutions and
+/// adjacent transpositions ("TILT" vs "TLIT") each cost one.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let a: Vec<char> = a.chars().collect();
+    let b: Vec<char> = b.chars().collect();
+    let w = b.len() + 1;
+    let mut d = vec![0usize; (a.len() + 1) * w];
+    for i in 0..=a.len() {
+        d[i * w] = i;
+    }
+    for j in 0..=b.len() {
+        d[j] = j;
+    }
+    for i in 1..=a.len() {
+        for j in 1..=b.len() {
+            let cost = usize::from(a[i - 1] != b[j - 1]);
+            let mut v = (d[(i - 1) * w + j - 1] + cost).min(d[(i - 1) * w + j] + 1).min(d[i * w + j - 1] + 1);
+            if i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] {
+                v = v.min(d[(i - 2) * w + j - 2] + 1);
+            }
+            d[i * w + j] = v;
+        }
+    }
+    d[a.len() * w + b.len()]
 }
 
 #[cfg(test)]
