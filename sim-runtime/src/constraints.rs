@@ -261,9 +261,25 @@ impl<'a> ConstraintSet<'a> {
         if self.is_empty() {
             return Ok(0);
         }
+        self.check_position_rank(t, y, free_q)?;
         let iterations = self.solve_positions(t, y, free_q, ASSEMBLY_ITERATIONS, true)?;
-        self.check_rank(t, y, free_q, free_u, held)?;
+        self.check_position_rank(t, y, free_q)?;
+        self.check_rank(t, y, held)?;
         self.solve_velocities(t, y, free_u, held)?;
+        // Rows the free speeds cannot change must hold already.
+        let nq = self.info.coordinates.len();
+        let (a, rhs) = self.velocity_system(&y[nq..], held);
+        if let Some(i) = (0..a.nrows()).max_by(|&i, &j| rhs[i].abs().total_cmp(&rhs[j].abs())) {
+            if !(rhs[i].abs() <= PROJECTION_TOLERANCE.max(1e-10 * y[nq..].iter().fold(1.0f64, |m, v| m.max(v.abs())))) {
+                let row = if i < self.layout.n_velocity { self.velocity_names[i].clone() } else { format!("lock `{}`", self.info.locks[held[i - self.layout.n_velocity]].name) };
+                return Err(ConstraintError::NoConvergence {
+                    iterations,
+                    row: format!("{row} at the velocity level (the speeds left free cannot meet it)"),
+                    residual: rhs[i].abs(),
+                    unit: "per second".to_string(),
+                });
+            }
+        }
         Ok(iterations)
     }
 
@@ -373,27 +389,36 @@ impl<'a> ConstraintSet<'a> {
         (a, rhs)
     }
 
-    /// Fails when the position Jacobian (over the free coordinates) or the
-    /// velocity rows with the held locks (over the free speeds) are rank
-    /// deficient at `y`: redundant constraints, or a singular pose. The
-    /// equations of motion would divide by zero there.
-    pub fn check_rank(&mut self, t: f64, y: &[f64], free_q: &[bool], free_u: &[bool], held: &[usize]) -> Result<(), ConstraintError> {
+    /// Fails when the velocity rows with the held locks are rank deficient
+    /// at `y`: redundant constraints, or a singular pose. The equations of
+    /// motion, which solve for the constraints' multipliers and the holding
+    /// torques together, would divide by zero there.
+    pub fn check_rank(&mut self, t: f64, y: &[f64], held: &[usize]) -> Result<(), ConstraintError> {
         if self.is_empty() {
             return Ok(());
         }
+        let nq = self.info.coordinates.len();
+        self.evaluate(t, y);
+        let (a, _) = self.velocity_system(&y[nq..], held);
+        let mut names: Vec<String> = self.velocity_names.clone();
+        names.extend(held.iter().map(|&k| format!("lock `{}`", self.info.locks[k].name)));
+        rank_check(a, "velocity", &names)
+    }
+
+    /// Fails when the position Jacobian over the free coordinates is rank
+    /// deficient at `y`: the coordinates left free cannot move the loop in
+    /// every direction it must close in (or the constraints are redundant).
+    pub fn check_position_rank(&mut self, t: f64, y: &[f64], free_q: &[bool]) -> Result<(), ConstraintError> {
         let l = self.layout;
+        if l.n_position == 0 {
+            return Ok(());
+        }
         let nq = self.info.coordinates.len();
         self.evaluate(t, y);
         let cols: Vec<usize> = (0..nq).filter(|&j| free_q[j]).collect();
         let j = DMatrix::from_fn(l.n_position, cols.len(), |i, c| self.values[l.jacobian + i * nq + cols[c]]);
         let names: Vec<String> = (0..l.n_position).map(|i| self.position_row_name(i).to_string()).collect();
-        rank_check(j, "position", &names)?;
-        let (a, _) = self.velocity_system(&y[nq..], held);
-        let ucols: Vec<usize> = (0..self.info.speeds.len()).filter(|&j| free_u[j]).collect();
-        let af = DMatrix::from_fn(a.nrows(), ucols.len(), |i, c| a[(i, ucols[c])]);
-        let mut names: Vec<String> = self.velocity_names.clone();
-        names.extend(held.iter().map(|&k| format!("lock `{}`", self.info.locks[k].name)));
-        rank_check(af, "velocity", &names)
+        rank_check(j, "position", &names)
     }
 }
 

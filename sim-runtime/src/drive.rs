@@ -865,7 +865,6 @@ impl Dynamics<'_, '_> {
             return Ok(());
         }
         let r = self.constraints.residuals(0.0, y);
-        let info = self.drive.info;
         if let Some(row) = r.position_row.filter(|_| !(r.position <= CONSISTENCY_TOLERANCE)) {
             return Err(DriveError::Inconsistent {
                 row: self.constraints.position_row_name(row).to_string(),
@@ -885,9 +884,7 @@ impl Dynamics<'_, '_> {
             });
         }
         let locks: Vec<usize> = (0..held.len()).filter(|&l| held[l]).collect();
-        let all_q = vec![true; info.coordinates.len()];
-        let all_u = vec![true; info.speeds.len()];
-        self.constraints.check_rank(0.0, y, &all_q, &all_u, &locks)?;
+        self.constraints.check_rank(0.0, y, &locks)?;
         self.residual_max = r.position;
         Ok(())
     }

@@ -89,9 +89,7 @@ pub fn simulate(system: &dyn System, x0: &[f64], options: &SimulateOptions) -> R
                 return Err(DriveError::Inconsistent { row: name, level, residual: value, unit, tolerance: CONSISTENCY_TOLERANCE });
             }
         }
-        let all_q = vec![true; info.coordinates.len()];
-        let all_u = vec![true; info.speeds.len()];
-        ode.constraints.check_rank(t0, &y, &all_q, &all_u, held)?;
+        ode.constraints.check_rank(t0, &y, held)?;
         ode.residual_max = r.position;
     }
     let energy_initial = ode.energy(t0, &y);

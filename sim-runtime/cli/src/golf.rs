@@ -51,16 +51,47 @@ fn print_summary(s: &Setup, sim: &Simulated, out: Option<&Path>) {
     for (p, v) in s.scenario.penalties.iter().zip(&e.parts).filter(|(_, v)| **v != 0.0) {
         println!("    penalty {:20} {v:.3}", p.name);
     }
-    println!("  kick velocity       {:8.2} m/s   (max {:.2})", m.kick_velocity, m.max_kick_velocity);
-    println!("  lead                {:8.2} cm    (max {:.2}, max lag {:.2})", m.lead_cm, m.max_lead_cm, m.max_lag_cm);
-    println!("  toe-up/down         {:8.2} cm    (max toe-down {:.2}; max toe-up {:.2} at {:.3} s)", m.toe_down_cm, m.max_toe_down_cm, m.max_toe_up_cm, m.time_to_max_toe_up);
-    println!("  dynamic loft        {:8.2} deg   dynamic close {:.2} deg", m.dynamic_loft_deg, m.dynamic_close_deg);
-    println!("  face                {:8.2} deg elevation, {:.2} deg closed; miss {:.2} cm", m.face_elevation_deg, m.face_deviation_deg, m.miss_distance_cm);
-    println!("  swing plane         {:8.1} deg at impact (max {:.1} at {:.3} s)", m.swing_plane_deg, m.max_swing_plane_deg, m.time_to_max_swing_plane);
-    println!("  radial grip force   {:8.1} N at impact (max {:.1} at {:.3} s)", m.radial_force, m.max_radial_force, m.time_to_max_radial_force);
+    // A value to `digits`, or a dash for a metric the scenario does not measure.
+    let f = |v: Option<f64>, digits: usize| v.map_or_else(|| "—".to_string(), |v| format!("{v:.digits$}"));
+    if m.kick_velocity.is_some() {
+        println!("  kick velocity       {:>8} m/s   (max {})", f(m.kick_velocity, 2), f(m.max_kick_velocity, 2));
+    }
+    if m.lead_cm.is_some() {
+        println!("  lead                {:>8} cm    (max {}, max lag {})", f(m.lead_cm, 2), f(m.max_lead_cm, 2), f(m.max_lag_cm, 2));
+    }
+    if m.toe_down_cm.is_some() {
+        println!(
+            "  toe-up/down         {:>8} cm    (max toe-down {}; max toe-up {} at {} s)",
+            f(m.toe_down_cm, 2),
+            f(m.max_toe_down_cm, 2),
+            f(m.max_toe_up_cm, 2),
+            f(m.time_to_max_toe_up, 3)
+        );
+    }
+    if m.dynamic_loft_deg.is_some() || m.dynamic_close_deg.is_some() {
+        println!("  dynamic loft        {:>8} deg   dynamic close {} deg", f(m.dynamic_loft_deg, 2), f(m.dynamic_close_deg, 2));
+    }
+    if m.face_elevation_deg.is_some() || m.miss_distance_cm.is_some() {
+        println!(
+            "  face                {:>8} deg elevation, {} deg closed; miss {} cm",
+            f(m.face_elevation_deg, 2),
+            f(m.face_deviation_deg, 2),
+            f(m.miss_distance_cm, 2)
+        );
+    }
+    if m.swing_plane_deg.is_some() {
+        println!("  swing plane         {:>8} deg at impact (max {} at {} s)", f(m.swing_plane_deg, 1), f(m.max_swing_plane_deg, 1), f(m.time_to_max_swing_plane, 3));
+    }
+    if m.radial_force.is_some() {
+        println!("  radial grip force   {:>8} N at impact (max {} at {} s)", f(m.radial_force, 1), f(m.max_radial_force, 1), f(m.time_to_max_radial_force, 3));
+    }
     let phases: Vec<String> = m.phases.iter().map(|(v, t)| format!("{v}@{t:.3}")).collect();
     println!("  variants            {}", phases.join(" -> "));
-    println!("  integration         {} steps, {} rhs evaluations, energy check {:.1e}", m.steps, m.rhs_evals, m.energy_check);
+    let energy = m.energy_check.map_or_else(String::new, |e| format!(", energy check {e:.1e}"));
+    println!("  integration         {} steps, {} rhs evaluations{energy}", m.steps, m.rhs_evals);
+    if !s.info().constraints.is_empty() {
+        println!("  constraints         largest residual {:.1e} over the swing", m.constraint_residual);
+    }
     if let Some(d) = out {
         println!("  wrote {}/swing.csv, swing.json, controls.json and plots", d.display());
     }

@@ -71,6 +71,12 @@ enum Command {
         /// How the model runs (see `swing --help`).
         #[arg(long, value_enum, default_value = "auto")]
         backend: BackendArg,
+        /// Integrator: the Rosenbrock method ROS34PW2 (stiff models) or Dormand–Prince 5(4).
+        #[arg(long, value_enum, default_value = "rosenbrock")]
+        integrator: IntegratorArg,
+        /// Relative tolerance (the absolute one is 1e-2 of it).
+        #[arg(long, default_value_t = 1e-4)]
+        rtol: f64,
     },
     /// Solve the configuration, then the velocity constraints from a guess; print a consistent STATE JSON.
     Assemble {
@@ -238,6 +244,28 @@ struct Search {
     budget: Option<u64>,
 }
 
+/// `--integrator`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum IntegratorArg {
+    /// ROS34PW2, L-stable: steps limited by accuracy, not by stiff dampers.
+    Rosenbrock,
+    /// Dormand–Prince 5(4), explicit.
+    Dopri5,
+}
+
+impl IntegratorArg {
+    fn method(self, rtol: f64) -> Result<sim_runtime::drive::Method, Reported> {
+        if !(rtol.is_finite() && rtol > 0.0 && rtol < 1.0) {
+            return Err(Reported(format!("error: --rtol must be in (0, 1), not {rtol}")));
+        }
+        let atol = rtol * 1e-2;
+        Ok(match self {
+            IntegratorArg::Rosenbrock => sim_runtime::drive::Method::Rosenbrock { rtol, atol },
+            IntegratorArg::Dopri5 => sim_runtime::drive::Method::DormandPrince { rtol, atol },
+        })
+    }
+}
+
 /// `--method`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum MethodArg {
@@ -265,6 +293,7 @@ impl From<gsim_golf::StudyError> for Reported {
     fn from(e: gsim_golf::StudyError) -> Reported {
         match e {
             gsim_golf::StudyError::Load(l) => Reported::from(l),
+            gsim_golf::StudyError::Scenario(gsim_golf::scenario::ScenarioError::Invalid(located)) => Reported(located),
             other => Reported(format!("error: {other}")),
         }
     }
@@ -297,7 +326,9 @@ fn main() -> ExitCode {
         Command::Check { file } => check(&file),
         Command::Eval { file, state, variant, compiled } => model::eval(&file, state.as_deref(), variant.as_deref(), compiled),
         Command::Codegen { file } => codegen_cmd(&file),
-        Command::Simulate { file, state, variant, t_end, out, json, backend } => model::simulate(&model::SimulateArgs {
+        Command::Simulate { file, state, variant, t_end, out, json, backend, integrator, rtol } => match integrator.method(rtol) {
+            Err(e) => Err(e),
+            Ok(method) => model::simulate(&model::SimulateArgs {
             file: &file,
             state: state.as_deref(),
             variant: variant.as_deref(),
@@ -305,7 +336,9 @@ fn main() -> ExitCode {
             out: out.as_deref(),
             json,
             backend,
+            method,
         }),
+        },
         Command::Assemble { file, state, hold, variant } => model::assemble(&file, state.as_deref(), &hold, variant.as_deref()),
         Command::Compile { file } => model::compile(&file),
         Command::Bench { json, scenario } => bench::run(&scenario, json),

@@ -49,6 +49,7 @@ pub(crate) struct SimulateArgs<'a> {
     pub(crate) out: Option<&'a Path>,
     pub(crate) json: bool,
     pub(crate) backend: BackendArg,
+    pub(crate) method: Method,
 }
 
 /// Runs `gsim simulate`.
@@ -61,7 +62,7 @@ pub(crate) fn simulate(a: &SimulateArgs<'_>) -> Result<(), Reported> {
         None => info.initial_variant,
     };
     let s = state(&model, a.state)?;
-    let options = sim_runtime::simulate::SimulateOptions { variant, t_end: a.t_end, method: Method::DEFAULT, record: a.out.is_some() };
+    let options = sim_runtime::simulate::SimulateOptions { variant, t_end: a.t_end, method: a.method, record: a.out.is_some() };
     let sim = sim_runtime::simulate::simulate(&*model.system, &s.x, &options).map_err(err)?;
     let end = State { x: sim.x_end.clone(), given_inputs: Vec::new() };
     if let Some(dir) = a.out {

@@ -15,6 +15,7 @@
 //! - [`report`]: plots.
 
 pub mod calibrate;
+pub mod locate;
 pub mod metrics;
 pub mod objective;
 pub mod replay;

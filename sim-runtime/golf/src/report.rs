@@ -179,49 +179,56 @@ pub fn write_plots(dir: &Path, info: &ModelInfo, scenario: &Scenario, rows: &[Ro
     write_plot(dir, "coordinates", &Plot { title: "Generalized coordinates", x_label: "time (s)", y_label: "angle (deg)", series: cs, equal: false, frames: vec![] })?;
     written.push("coordinates".to_string());
     let m = &scenario.metrics;
-    let (lead, droop, kick) = (out(&m.lead)?, out(&m.droop)?, out(&m.kick)?);
-    write_plot(
-        dir,
-        "deflections",
-        &Plot {
-            title: "Shaft deflection",
-            x_label: "time (s)",
-            y_label: "deflection (cm)",
-            series: vec![
-                ("lead (+) / lag (-)".into(), series(&|r| 100.0 * r.outputs[lead])),
-                ("toe-up (+) / toe-down (-)".into(), series(&|r| 100.0 * r.outputs[droop])),
-            ],
-            equal: false,
-            frames: vec![],
-        },
-    )?;
-    written.push("deflections".to_string());
-    write_plot(
-        dir,
-        "kick_velocity",
-        &Plot { title: "Kick velocity", x_label: "time (s)", y_label: "kick velocity (m/s)", series: vec![("d(lead)/dt".into(), series(&|r| r.outputs[kick]))], equal: false, frames: vec![] },
-    )?;
-    written.push("kick_velocity".to_string());
-    let gf: Vec<usize> = m.grip_force.iter().map(|n| out(n)).collect::<Result<_, _>>()?;
-    write_plot(
-        dir,
-        "radial_force",
-        &Plot {
-            title: "Grip force on the club",
-            x_label: "time (s)",
-            y_label: "force (N)",
-            series: vec![
-                ("radial (towards the hands)".into(), series(&|r| -r.outputs[gf[0]])),
-                ("tangential".into(), series(&|r| r.outputs[gf[1]].hypot(r.outputs[gf[2]]))),
-            ],
-            equal: false,
-            frames: vec![],
-        },
-    )?;
-    written.push("radial_force".to_string());
+    let opt = |name: &Option<String>| name.as_deref().map(&out).transpose();
+    let (lead, droop, kick) = (opt(&m.lead)?, opt(&m.droop)?, opt(&m.kick)?);
+    // Shaft deflections (Fig. 3.1.2.3), those the scenario names.
+    let mut deflections = Vec::new();
+    if let Some(lead) = lead {
+        deflections.push(("lead (+) / lag (-)".to_string(), series(&|r| 100.0 * r.outputs[lead])));
+    }
+    if let Some(droop) = droop {
+        deflections.push(("toe-up (+) / toe-down (-)".to_string(), series(&|r| 100.0 * r.outputs[droop])));
+    }
+    if !deflections.is_empty() {
+        write_plot(dir, "deflections", &Plot { title: "Shaft deflection", x_label: "time (s)", y_label: "deflection (cm)", series: deflections, equal: false, frames: vec![] })?;
+        written.push("deflections".to_string());
+    }
+    if let Some(kick) = kick {
+        write_plot(
+            dir,
+            "kick_velocity",
+            &Plot { title: "Kick velocity", x_label: "time (s)", y_label: "kick velocity (m/s)", series: vec![("d(lead)/dt".into(), series(&|r| r.outputs[kick]))], equal: false, frames: vec![] },
+        )?;
+        written.push("kick_velocity".to_string());
+    }
+    if let Some(names) = &m.grip_force {
+        let gf: Vec<usize> = names.iter().map(|n| out(n)).collect::<Result<_, _>>()?;
+        write_plot(
+            dir,
+            "radial_force",
+            &Plot {
+                title: "Grip force on the club",
+                x_label: "time (s)",
+                y_label: "force (N)",
+                series: vec![
+                    ("radial (towards the hands)".into(), series(&|r| -r.outputs[gf[0]])),
+                    ("tangential".into(), series(&|r| r.outputs[gf[1]].hypot(r.outputs[gf[2]]))),
+                ],
+                equal: false,
+                frames: vec![],
+            },
+        )?;
+        written.push("radial_force".to_string());
+    }
     // Stick figures: ~16 frames, projected on the swing plane and from behind.
+    let (Some(up), Some(hv), Some(plane_grip)) = (m.up, &m.head_velocity, m.plane_grip) else { return Ok(written) };
+    if m.stick_points.is_empty() {
+        return Ok(written);
+    }
     let pts: Vec<[usize; 3]> = m.stick_points.iter().map(|p| Ok([out(&p[0])?, out(&p[1])?, out(&p[2])?])).collect::<Result<_, ReportError>>()?;
-    let up = m.up;
+    if plane_grip >= pts.len() {
+        return Err(ReportError::Missing(format!("the swing plane's grip point {plane_grip} is not among the {} stick points", pts.len())));
+    }
     let along = [1.0, 0.0, 0.0];
     let across = [up[1] * along[2] - up[2] * along[1], up[2] * along[0] - up[0] * along[2], up[0] * along[1] - up[1] * along[0]];
     let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
@@ -240,11 +247,11 @@ pub fn write_plots(dir: &Path, info: &ModelInfo, scenario: &Scenario, rows: &[Ro
     };
     // The swing-plane view looks along the clubhead's mean angular direction
     // about the grip, Σ (tip - grip) × v_head: the plane the club sweeps.
-    let hv: Vec<usize> = m.head_velocity.iter().map(|n| out(n)).collect::<Result<_, _>>()?;
+    let hv: Vec<usize> = hv.iter().map(|n| out(n)).collect::<Result<_, _>>()?;
     let head = pts.len() - 1;
     let mut nsum = [0.0f64; 3];
     for r in rows {
-        let g = [r.outputs[pts[m.plane_grip][0]], r.outputs[pts[m.plane_grip][1]], r.outputs[pts[m.plane_grip][2]]];
+        let g = [r.outputs[pts[plane_grip][0]], r.outputs[pts[plane_grip][1]], r.outputs[pts[plane_grip][2]]];
         let h = [r.outputs[pts[head][0]], r.outputs[pts[head][1]], r.outputs[pts[head][2]]];
         let d = [h[0] - g[0], h[1] - g[1], h[2] - g[2]];
         let v = [r.outputs[hv[0]], r.outputs[hv[1]], r.outputs[hv[2]]];

@@ -109,22 +109,35 @@ pub struct ReproduceConfig {
     pub search: SearchConfig,
 }
 
-/// One golfer with one club: its setup, controls and recorded swing.
+/// One golfer with one club: its setup, controls and recorded swing (or
+/// why there is none: a new model's unoptimised controls may miss impact).
 struct Pairing {
     setup: Setup,
     controls: Vec<f64>,
-    sim: Simulated,
+    sim: Result<Simulated, String>,
 }
 
 impl Pairing {
+    /// A metric of the swing, NaN without one.
     fn metric(&self, key: &str) -> f64 {
-        metric(&self.sim.metrics, key)
+        self.sim.as_ref().map_or(f64::NAN, |s| metric(&s.metrics, key))
     }
 }
 
-/// A metric by its SWING JSON key (the tables name rows by them).
+/// A metric by its SWING JSON key (the tables name rows by them); NaN when
+/// the scenario gives it no outputs.
 fn metric(m: &SwingMetrics, key: &str) -> f64 {
     serde_json::to_value(m).expect("metrics serialize")[key].as_f64().unwrap_or(f64::NAN)
+}
+
+/// A table cell: the value to `digits`, or a dash for a metric not measured.
+fn cell(v: f64, digits: usize) -> String {
+    if v.is_nan() { "—".to_string() } else { format!("{v:.digits$}") }
+}
+
+/// [`cell`] of an optional metric.
+fn opt(v: Option<f64>, digits: usize) -> String {
+    cell(v.unwrap_or(f64::NAN), digits)
 }
 
 /// Every pairing, simulated.
@@ -171,7 +184,7 @@ pub fn reproduce(study: &Study, config: &ReproduceConfig, log: &mut dyn FnMut(&s
                 let search_config = SearchConfig { checkpoint: None, resume: false, start: None, ..config.search.clone() };
                 search(&s, &search_config, None)?.controls
             };
-            let sim = s.simulate(&controls, Method::DEFAULT)?;
+            let sim = s.simulate(&controls, Method::DEFAULT).map_err(|e| e.to_string());
             pairings.push(Pairing { setup: s, controls, sim });
         }
     }
@@ -249,7 +262,7 @@ fn table_3_1_2_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(),
             .map(|((g, c), t)| {
                 let ours = swings.get(g, c).metric(key);
                 writeln!(csv, "{key},{g},{c},{ours},{t}").unwrap();
-                format!("{ours:.2} ({t:.2})")
+                format!("{} ({t:.2})", cell(ours, 2))
             })
             .collect();
         writeln!(report, "| {label} | {} |", cells.join(" | ")).unwrap();
@@ -260,7 +273,7 @@ fn table_3_1_2_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(),
             .map(|(g, c)| {
                 let ours = swings.get(g, c).metric(key);
                 writeln!(csv, "{key},{g},{c},{ours},").unwrap();
-                format!("{ours:.3}")
+                cell(ours, 3)
             })
             .collect();
         writeln!(report, "| {label} | {} |", cells.join(" | ")).unwrap();
@@ -269,7 +282,12 @@ fn table_3_1_2_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(),
     for (i, g) in GOLFERS.iter().enumerate() {
         let ours: Vec<f64> = CLUBS.iter().map(|c| swings.get(g, c).metric("clubhead_speed")).collect();
         let theirs = &TABLE_3_1_2_1[0].2[3 * i..3 * i + 3];
-        writeln!(report, "- Golfer-{g}: clubhead speeds across the flexible clubs differ by {:.3} m/s ({:.2}).", spread(&ours), spread(theirs)).unwrap();
+        writeln!(report, "- Golfer-{g}: clubhead speeds across the flexible clubs differ by {} m/s ({:.2}).", cell(spread(&ours), 3), spread(theirs)).unwrap();
+    }
+    for p in &swings.0 {
+        if let Err(e) = &p.sim {
+            writeln!(report, "- Golfer-{} with Club-{}: no swing to measure ({e}).", p.setup.golfer, p.setup.club).unwrap();
+        }
     }
     writeln!(report, "\nCSV: `table_3_1_2_1.csv`.\n").unwrap();
     write(out, "table_3_1_2_1.csv", &csv)
@@ -360,12 +378,12 @@ fn stiffness_sweep(report: &mut String, out: &Path, swings: &Swings) -> Result<(
 fn com_position(report: &mut String, out: &Path, p: &Pairing) -> Result<(), StudyError> {
     let info = p.setup.info();
     let metrics = &p.setup.scenario.metrics;
-    let missing: Vec<String> = [COM_TOE.0, COM_LEAD.0]
-        .into_iter()
-        .filter(|c| info.constant(c).is_none())
-        .map(|c| format!("constant `{c}`"))
-        .chain([&metrics.droop, &metrics.lead].into_iter().filter(|o| info.output(o).is_none()).map(|o| format!("output `{o}`")))
-        .collect();
+    let mut missing: Vec<String> = [COM_TOE.0, COM_LEAD.0].into_iter().filter(|c| info.constant(c).is_none()).map(|c| format!("constant `{c}`")).collect();
+    let (Some(droop), Some(lead)) = (metrics.droop.as_deref(), metrics.lead.as_deref()) else {
+        not_applicable(report, "§3.2.2: the clubhead's centre of mass moved", "the scenario's metrics name no lead or toe output");
+        return Ok(());
+    };
+    missing.extend([droop, lead].into_iter().filter(|o| info.output(o).is_none()).map(|o| format!("output `{o}`")));
     if !missing.is_empty() {
         not_applicable(report, "§3.2.2: the clubhead's centre of mass moved", &format!("the model has no {}", missing.join(", ")));
         return Ok(());
@@ -375,8 +393,8 @@ fn com_position(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Stud
     writeln!(report, "| --- | --- | --- | --- | --- |").unwrap();
     let mut csv = String::from("constant,condition,value_m,lead_cm,toe_down_cm,thesis_cm\n");
     for ((constant, thesis), (key, label, output)) in [COM_TOE, COM_LEAD].into_iter().zip([
-        ("toe_down_cm", "toe-up (+) / toe-down (-)", &metrics.droop),
-        ("lead_cm", "lead (+) / lag (-)", &metrics.lead),
+        ("toe_down_cm", "toe-up (+) / toe-down (-)", droop),
+        ("lead_cm", "lead (+) / lag (-)", lead),
     ]) {
         let k = info.constant(constant).ok_or_else(|| err(format!("model `{}` has no constant `{constant}`", info.name)))?;
         let o = info.output(output).ok_or_else(|| err(format!("model `{}` has no output `{output}`", info.name)))?;
@@ -387,8 +405,9 @@ fn com_position(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Stud
             s.constants[k] *= factor;
             let sim = s.simulate(&p.controls, Method::DEFAULT)?;
             let ours = metric(&sim.metrics, key);
-            cells.push(format!("{ours:.2} ({t:.2})"));
-            writeln!(csv, "{constant},{condition},{},{},{},{t}", s.constants[k], sim.metrics.lead_cm, sim.metrics.toe_down_cm).unwrap();
+            cells.push(format!("{} ({t:.2})", cell(ours, 2)));
+            let (l, d) = (metric(&sim.metrics, "lead_cm"), metric(&sim.metrics, "toe_down_cm"));
+            writeln!(csv, "{constant},{condition},{},{l},{d},{t}", s.constants[k]).unwrap();
             series.push((condition.to_string(), sim.rows.iter().map(|r| (r.t, 100.0 * r.outputs[o])).collect()));
         }
         writeln!(report, "| {constant} | {label} | {} |", cells.join(" | ")).unwrap();
@@ -400,7 +419,10 @@ fn com_position(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Stud
 
 /// §3.1.1, §3.2.3, §3.3.1.3 for Golfer-Medium with Club-Regular.
 fn timing(report: &mut String, p: &Pairing) {
-    let m = &p.sim.metrics;
+    let m = match &p.sim {
+        Ok(s) => &s.metrics,
+        Err(e) => return not_applicable(report, &format!("§3.1.1, §3.2.3, §3.3.1.3: Golfer-{MEDIUM} with Club-{REGULAR}"), &format!("that swing has no result: {e}")),
+    };
     let info = p.setup.info();
     writeln!(report, "## §3.1.1, §3.2.3, §3.3.1.3: Golfer-{MEDIUM} with Club-{REGULAR}\n").unwrap();
     let controls: Vec<String> = control_names(info).iter().zip(&p.controls).map(|(n, v)| format!("{n} {v:.4}")).collect();
@@ -410,16 +432,18 @@ fn timing(report: &mut String, p: &Pairing) {
     writeln!(report, "- Impact at {:.3} s.", m.impact_time).unwrap();
     writeln!(
         report,
-        "- Swing plane {:.1}° at impact (130.1°), largest {:.1}° at {:.3} s (165°).",
-        m.swing_plane_deg, m.max_swing_plane_deg, m.time_to_max_swing_plane
+        "- Swing plane {}° at impact (130.1°), largest {}° at {} s (165°).",
+        opt(m.swing_plane_deg, 1),
+        opt(m.max_swing_plane_deg, 1),
+        opt(m.time_to_max_swing_plane, 3)
     )
     .unwrap();
     writeln!(
         report,
-        "- Radial grip force {:.0} N at impact (413 N), peak {:.0} N {:.3} s before impact (456 N, 0.01 s before).\n",
-        m.radial_force,
-        m.max_radial_force,
-        m.impact_time - m.time_to_max_radial_force
+        "- Radial grip force {} N at impact (413 N), peak {} N {} s before impact (456 N, 0.01 s before).\n",
+        opt(m.radial_force, 0),
+        opt(m.max_radial_force, 0),
+        opt(m.time_to_max_radial_force.map(|t| m.impact_time - t), 3)
     )
     .unwrap();
 }
@@ -442,7 +466,11 @@ fn radial_force(report: &mut String, out: &Path, study: &Study, p: &Pairing) -> 
     let info = club.info();
     let metrics = &scenario.metrics;
     let output = |name: &str| info.output(name).ok_or_else(|| err(format!("the club model `{}` has no output `{name}`", info.name)));
-    let (lead, toe, speed) = (output(&metrics.lead)?, output(&metrics.droop)?, output(&metrics.speed)?);
+    let (Some(lead_name), Some(droop_name)) = (metrics.lead.as_deref(), metrics.droop.as_deref()) else {
+        writeln!(report, "The scenario's metrics name no lead or toe output to measure the replay by.\n").unwrap();
+        return Ok(());
+    };
+    let (lead, toe, speed) = (output(lead_name)?, output(droop_name)?, output(&metrics.speed)?);
     writeln!(
         report,
         "`{}` alone, started where the swing's club starts and driven by the loads the golfer applied at the grip (`club_replay` in the scenario; \
@@ -507,7 +535,7 @@ fn radial_force(report: &mut String, out: &Path, study: &Study, p: &Pairing) -> 
     writeln!(report, "| load | lead without it (cm) | lead with it alone (cm) | toe without it (cm) | toe with it alone (cm) |").unwrap();
     writeln!(report, "| --- | --- | --- | --- | --- |").unwrap();
     report.push_str(&per_load);
-    let swing_lead = 100.0 * sim.rows.last().expect("recorded").outputs[p.setup.info().output(&metrics.lead).expect("measured")];
+    let swing_lead = p.setup.info().output(lead_name).map_or(f64::NAN, |k| 100.0 * sim.rows.last().expect("recorded").outputs[k]);
     writeln!(
         report,
         "\nThe swing itself: lead {swing_lead:.4} cm at impact ({} recorded steps, DOPRI5). CSV: `radial_force.csv`, `grip_loads.csv`; plots \
@@ -545,7 +573,7 @@ fn ball_reach(report: &mut String, out: &Path, swings: &Swings) -> Result<(), St
     let mut csv = String::from("golfer,club,qa3_at_impact_deg,closest_possible_cm,miss_cm\n");
     let qa3 = reach.pose[0];
     for q in &swings.0 {
-        let Some(impact) = q.sim.eval.result.stop.as_ref() else { continue };
+        let Some(impact) = q.sim.as_ref().ok().and_then(|s| s.eval.result.stop.as_ref()) else { continue };
         let angle = impact.y[qa3];
         let closest = reach.closest(angle).0;
         let miss = q.metric("miss_distance_cm");

@@ -10,6 +10,9 @@
 
 use sim_runtime::controls::{ControlError, SearchSpace};
 use sim_runtime::drive::{DriveRules, ReleaseRule};
+use crate::locate::{Step, locate};
+use gsim_system::ModelInfo;
+use sim_runtime::controls::control_names;
 use sim_runtime::muscle::Eccentric;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -25,43 +28,62 @@ pub struct Club {
     pub model: Option<String>,
 }
 
-/// Output names the swing metrics read.
+/// Output names the swing metrics read. Only the clubhead speed is
+/// required (it is the objective); every other metric is computed when the
+/// outputs it reads are named, and is absent from SWING JSON otherwise, so a
+/// model without a shaft still swings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MetricOutputs {
-    /// Horizontal clubhead speed along the target line.
+    /// Horizontal clubhead speed along the target line (kinematic).
     pub speed: String,
     /// Lead (+) / lag (-) deflection.
-    pub lead: String,
+    #[serde(default)]
+    pub lead: Option<String>,
     /// Toe-up (+) / toe-down (-) deflection.
-    pub droop: String,
+    #[serde(default)]
+    pub droop: Option<String>,
     /// Rate of lead deflection.
-    pub kick: String,
-    /// Face elevation (positive: lofted) and deviation (positive: closed) against the target.
-    pub elev: String,
-    /// See `elev`.
-    pub dev: String,
-    /// Coordinates of the shaft joints (zeroed for the "straight shaft" pose).
+    #[serde(default)]
+    pub kick: Option<String>,
+    /// Face elevation (positive: lofted) against the target (kinematic).
+    #[serde(default)]
+    pub elev: Option<String>,
+    /// Face deviation (positive: closed) against the target (kinematic).
+    #[serde(default)]
+    pub dev: Option<String>,
+    /// Coordinates of the shaft joints (zeroed for the "straight shaft" pose
+    /// of the dynamic loft and close).
+    #[serde(default)]
     pub shaft_coordinates: Vec<String>,
     /// Clubhead-to-ball distance across the target line.
-    pub miss: String,
+    #[serde(default)]
+    pub miss: Option<String>,
     /// Grip force on the club in the grip frame: along the shaft (outward), then across.
-    pub grip_force: [String; 3],
+    #[serde(default)]
+    pub grip_force: Option<[String; 3]>,
     /// Grip torque on the club about the two axes across the shaft.
-    pub grip_torque: [String; 2],
+    #[serde(default)]
+    pub grip_torque: Option<[String; 2]>,
     /// Positions (x, y, z outputs) of the points of the stick figure, proximal to distal.
+    #[serde(default)]
     pub stick_points: Vec<[String; 3]>,
-    /// Grip and shaft-tip points (indices into `stick_points`) and the
-    /// clubhead velocity outputs, for the swing plane.
-    pub plane_grip: usize,
+    /// Grip and shaft-tip points (indices into `stick_points`), for the
+    /// swing plane (with `head_velocity` and `up`).
+    #[serde(default)]
+    pub plane_grip: Option<usize>,
     /// See `plane_grip`.
-    pub plane_tip: usize,
-    /// See `plane_grip`.
-    pub head_velocity: [String; 3],
-    /// "Up" in N (against gravity).
-    pub up: [f64; 3],
+    #[serde(default)]
+    pub plane_tip: Option<usize>,
+    /// Clubhead velocity outputs in N.
+    #[serde(default)]
+    pub head_velocity: Option<[String; 3]>,
+    /// "Up" in N (against gravity), a unit vector.
+    #[serde(default)]
+    pub up: Option<[f64; 3]>,
     /// Energy outputs and the power of the non-conservative loads.
-    pub energy: [String; 3],
+    #[serde(default)]
+    pub energy: Option<[String; 3]>,
 }
 
 /// A penalty of the objective (issue 6 designs the set).
@@ -138,8 +160,15 @@ pub struct Calibration {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
-    /// Model file, relative to the scenario file.
+    /// Model: a `.gmodel` path relative to the scenario file's folder, or a
+    /// bundled model's name (`golfer6.gmodel`).
     pub model: String,
+    /// Where every swing starts: a STATE JSON file (its `q` and `u`; relative
+    /// to the scenario), e.g. the output of `gsim assemble` for a model whose
+    /// closed loops its initial values do not close. Default: the model's
+    /// initial values.
+    #[serde(default)]
+    pub initial_state: Option<String>,
     /// Golfer name → parameter set.
     pub golfers: BTreeMap<String, String>,
     /// Club name → club.
@@ -182,6 +211,13 @@ pub struct Scenario {
     /// Shipped controls: `"golfer/club"` → control name → value (s).
     #[serde(default)]
     pub controls: BTreeMap<String, BTreeMap<String, f64>>,
+    /// Values of the controls a golfer's shipped controls leave out (or of
+    /// every control, for a golfer and club with none shipped): by control
+    /// name, or by kind (`"onset"`, `"duration"`) for every control of that
+    /// kind. A model with a new actuator needs only these (or its own
+    /// shipped values) to swing.
+    #[serde(default)]
+    pub default_controls: BTreeMap<String, f64>,
     /// How the club alone replays a swing's grip loads (§2.3.3), if it can.
     #[serde(default)]
     pub club_replay: Option<ClubReplaySpec>,
@@ -244,6 +280,27 @@ pub enum ScenarioError {
         /// The name.
         name: String,
     },
+    /// Names or values that do not fit the models, each located in the
+    /// scenario file (`FILE:LINE:COL: error: MESSAGE`, one a line).
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// One problem of a scenario, at a place in its JSON.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Problem {
+    /// Where: keys and indices from the top.
+    pub path: Vec<Step>,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// The models a scenario names, for [`Scenario::problems`].
+pub struct ScenarioModels<'m> {
+    /// Each club's model (the scenario's, or its own).
+    pub clubs: BTreeMap<String, &'m ModelInfo>,
+    /// The club replay's model, if the scenario has a replay.
+    pub replay: Option<&'m ModelInfo>,
 }
 
 impl Scenario {
@@ -337,5 +394,265 @@ impl Scenario {
     /// entry, `[0, t_max]`) and [`Scenario::fixed`].
     pub fn search_space(&self, info: &gsim_system::ModelInfo) -> Result<SearchSpace, ControlError> {
         SearchSpace::new(info, &self.bounds, &self.fixed, self.t_max)
+    }
+}
+
+impl Scenario {
+    /// The controls of `golfer` with `club`: the shipped ones, completed by
+    /// [`Scenario::default_controls`]; `None` when neither gives a value
+    /// to some control (the first one missing).
+    pub fn controls_for(&self, info: &ModelInfo, golfer: &str, club: &str) -> Result<BTreeMap<String, f64>, String> {
+        let shipped = self.shipped_controls(golfer, club);
+        let mut out = BTreeMap::new();
+        for name in control_names(info) {
+            let kind = if name.ends_with(".duration") { "duration" } else { "onset" };
+            let v = shipped
+                .and_then(|s| s.get(&name))
+                .or_else(|| self.default_controls.get(&name))
+                .or_else(|| self.default_controls.get(kind))
+                .copied()
+                .ok_or_else(|| name.clone())?;
+            out.insert(name, v);
+        }
+        Ok(out)
+    }
+
+    /// Every name and value of the scenario that does not fit its models,
+    /// each with its place in the file.
+    pub fn problems(&self, models: &ScenarioModels<'_>) -> Vec<Problem> {
+        let mut out = Vec::new();
+        let mut problem = |path: Vec<Step>, message: String| out.push(Problem { path, message });
+        let list = |names: &[String]| names.join(", ");
+        let nearest = |name: &str, names: &[String]| {
+            gsim_system::suggest(name, names.iter().map(String::as_str)).map_or(String::new(), |s| format!("; did you mean `{s}`?"))
+        };
+        let k = |s: &str| Step::Key(s.to_string());
+        if !(self.t_max.is_finite() && self.t_max > 0.0) {
+            problem(vec![k("t_max")], format!("`t_max` must be a time > 0 s, not {}", self.t_max));
+        }
+        let golfers: Vec<String> = self.golfers.keys().cloned().collect();
+        let clubs: Vec<String> = self.clubs.keys().cloned().collect();
+        for (what, name, names) in [("golfer", &self.default_golfer, golfers), ("club", &self.default_club, clubs)] {
+            if !names.contains(name) {
+                problem(vec![k(&format!("default_{what}"))], format!("unknown {what} `{name}` (the scenario's {what}s: {}){}", list(&names), nearest(name, &names)));
+            }
+        }
+        // Names every club's model must have.
+        let mut checked: Vec<&str> = Vec::new();
+        for (club, info) in &models.clubs {
+            let first = !checked.contains(&info.name.as_str());
+            checked.push(&info.name);
+            let m = format!("model `{}`", info.name);
+            if let Some(c) = self.clubs.get(club) {
+                let sets: Vec<String> = info.parameter_sets.iter().map(|p| p.name.clone()).collect();
+                if !sets.contains(&c.parameters) {
+                    problem(vec![k("clubs"), k(club), k("parameters")], format!("{m} has no parameter set `{}` (it has {}){}", c.parameters, list(&sets), nearest(&c.parameters, &sets)));
+                }
+                for (g, set) in &self.golfers {
+                    if !sets.contains(set) && first {
+                        problem(vec![k("golfers"), k(g)], format!("{m} has no parameter set `{set}` (it has {}){}", list(&sets), nearest(set, &sets)));
+                    }
+                }
+            }
+            if !first {
+                continue;
+            }
+            let kinematic: Vec<String> = info.kinematic_outputs.iter().map(|&i| info.outputs[i].clone()).collect();
+            let need_output = |path: Vec<Step>, name: &str, kin: bool, problem: &mut dyn FnMut(Vec<Step>, String)| {
+                let names = if kin { &kinematic } else { &info.outputs };
+                if !names.iter().any(|o| o == name) {
+                    let message = if kin && info.output(name).is_some() {
+                        format!("{m}'s output `{name}` is not kinematic (it needs accelerations, reactions or holding torques), and this must be")
+                    } else {
+                        format!("{m} has no output `{name}`{}", nearest(name, names))
+                    };
+                    problem(path, message);
+                }
+            };
+            need_output(vec![k("impact")], &self.impact, true, &mut problem);
+            let locks: Vec<String> = info.locks.iter().map(|l| l.name.clone()).collect();
+            for name in self.release.keys() {
+                if !locks.contains(name) {
+                    problem(vec![k("release"), k(name)], format!("{m} has no lock `{name}` (its locks: {}){}", list(&locks), nearest(name, &locks)));
+                }
+            }
+            let actuators: Vec<String> = info.actuators.iter().map(|a| a.name.clone()).collect();
+            for (i, name) in self.release_all_at_onset.iter().enumerate() {
+                if !actuators.contains(name) {
+                    problem(vec![k("release_all_at_onset"), Step::Index(i)], format!("{m} has no actuator `{name}` (its actuators: {}){}", list(&actuators), nearest(name, &actuators)));
+                }
+            }
+            let mt = &self.metrics;
+            let mk = |f: &str| vec![k("metrics"), k(f)];
+            need_output(mk("speed"), &mt.speed, true, &mut problem);
+            for (f, o, kin) in [("lead", &mt.lead, false), ("droop", &mt.droop, false), ("kick", &mt.kick, false), ("elev", &mt.elev, true), ("dev", &mt.dev, true), ("miss", &mt.miss, false)] {
+                if let Some(o) = o {
+                    need_output(mk(f), o, kin, &mut problem);
+                }
+            }
+            for (f, names) in [("grip_force", mt.grip_force.as_ref().map(|a| a.to_vec())), ("grip_torque", mt.grip_torque.as_ref().map(|a| a.to_vec())), ("head_velocity", mt.head_velocity.as_ref().map(|a| a.to_vec())), ("energy", mt.energy.as_ref().map(|a| a.to_vec()))] {
+                for (i, o) in names.iter().flatten().enumerate() {
+                    let mut p = mk(f);
+                    p.push(Step::Index(i));
+                    need_output(p, o, false, &mut problem);
+                }
+            }
+            for (i, p) in mt.stick_points.iter().enumerate() {
+                for (j, o) in p.iter().enumerate() {
+                    need_output(vec![k("metrics"), k("stick_points"), Step::Index(i), Step::Index(j)], o, false, &mut problem);
+                }
+            }
+            for (i, c) in mt.shaft_coordinates.iter().enumerate() {
+                if !info.coordinates.contains(c) {
+                    problem(vec![k("metrics"), k("shaft_coordinates"), Step::Index(i)], format!("{m} has no coordinate `{c}`{}", nearest(c, &info.coordinates)));
+                }
+            }
+            let controls = control_names(info);
+            let control_path = |path: Vec<Step>, name: &str, kinds: bool, problem: &mut dyn FnMut(Vec<Step>, String)| {
+                if !(controls.iter().any(|c| c == name) || kinds && (name == "onset" || name == "duration")) {
+                    let stop = name.strip_suffix(".stop").is_some_and(|a| actuators.iter().any(|x| x == a));
+                    if !stop {
+                        problem(path, format!("{m} has no control `{name}` (its controls: {}{}){}", list(&controls), if kinds { "; or `onset`, `duration` for all of a kind" } else { "" }, nearest(name, &controls)));
+                    }
+                }
+            };
+            for (name, [lo, hi]) in &self.bounds {
+                control_path(vec![k("bounds"), k(name)], name, true, &mut problem);
+                if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                    problem(vec![k("bounds"), k(name)], format!("the bounds of `{name}` must be finite with lower < upper, not [{lo}, {hi}]"));
+                }
+            }
+            for (name, v) in &self.fixed {
+                control_path(vec![k("fixed"), k(name)], name, false, &mut problem);
+                if !(v.is_finite() && *v >= 0.0) {
+                    problem(vec![k("fixed"), k(name)], format!("`{name}` must be fixed at a time ≥ 0 s, not {v}"));
+                }
+            }
+            for (name, v) in &self.default_controls {
+                control_path(vec![k("default_controls"), k(name)], name, true, &mut problem);
+                if !(v.is_finite() && *v >= 0.0) {
+                    problem(vec![k("default_controls"), k(name)], format!("`{name}` must default to a time ≥ 0 s, not {v}"));
+                }
+            }
+            for (pair, named) in &self.controls {
+                let known = pair.split_once('/').is_some_and(|(g, c)| self.golfers.contains_key(g) && self.clubs.contains_key(c));
+                if !known {
+                    problem(vec![k("controls"), k(pair)], format!("`{pair}` is not `golfer/club` of the scenario's golfers and clubs"));
+                }
+                for (name, v) in named {
+                    control_path(vec![k("controls"), k(pair), k(name)], name, false, &mut problem);
+                    if !(v.is_finite() && *v >= 0.0) {
+                        problem(vec![k("controls"), k(pair), k(name)], format!("`{name}` must be a time ≥ 0 s, not {v}"));
+                    }
+                }
+            }
+            for (i, p) in self.penalties.iter().enumerate() {
+                let at = |f: &str| vec![k("penalties"), Step::Index(i), k(f)];
+                if !(p.weight.is_finite() && p.weight >= 0.0) {
+                    problem(at("weight"), format!("penalty `{}`: the weight must be ≥ 0, not {}", p.name, p.weight));
+                }
+                if !(p.low <= p.high) {
+                    problem(at("low"), format!("penalty `{}`: `low` ({}) must not exceed `high` ({})", p.name, p.low, p.high));
+                }
+                let mut kind = at("kind");
+                match &p.kind {
+                    PenaltyKind::Impact { output } => {
+                        kind.push(k("output"));
+                        need_output(kind, output, true, &mut problem);
+                    }
+                    PenaltyKind::Range { combination } => {
+                        for (j, (c, _)) in combination.iter().enumerate() {
+                            if !info.coordinates.contains(c) {
+                                let mut p = kind.clone();
+                                p.extend([k("combination"), Step::Index(j)]);
+                                problem(p, format!("{m} has no coordinate `{c}`{}", nearest(c, &info.coordinates)));
+                            }
+                        }
+                    }
+                    PenaltyKind::Timing { combination } => {
+                        for (j, (term, _)) in combination.iter().enumerate() {
+                            if term != "impact" {
+                                let mut p = kind.clone();
+                                p.extend([k("combination"), Step::Index(j)]);
+                                control_path(p, term, false, &mut problem);
+                            }
+                        }
+                    }
+                    PenaltyKind::NoImpact => {}
+                }
+            }
+            if let Some(cal) = &self.calibration {
+                if !self.clubs.contains_key(&cal.club) {
+                    problem(vec![k("calibration"), k("club")], format!("unknown club `{}`", cal.club));
+                }
+                if info.constant(&cal.constant).is_none() {
+                    problem(vec![k("calibration"), k("constant")], format!("{m} has no constant `{}`{}", cal.constant, nearest(&cal.constant, &info.constants)));
+                }
+                for g in cal.targets.keys() {
+                    if !self.golfers.contains_key(g) {
+                        problem(vec![k("calibration"), k("targets"), k(g)], format!("unknown golfer `{g}`"));
+                    }
+                }
+                if !(cal.tolerance.is_finite() && cal.tolerance > 0.0) {
+                    problem(vec![k("calibration"), k("tolerance")], format!("the tolerance must be > 0 m/s, not {}", cal.tolerance));
+                }
+            }
+            if let (Some(spec), Some(club)) = (&self.club_replay, models.replay) {
+                let cm = format!("club model `{}`", club.name);
+                let state: Vec<String> = club.coordinates.iter().chain(&club.speeds).cloned().collect();
+                let swing_has = |n: &str| info.output(n).is_some() || info.input(n).is_some() || info.coordinates.iter().chain(&info.speeds).any(|x| x == n);
+                for (input, from) in &spec.loads {
+                    if club.input(input).is_none() {
+                        problem(vec![k("club_replay"), k("loads"), k(input)], format!("{cm} has no input `{input}`{}", nearest(input, &club.inputs)));
+                    }
+                    if !swing_has(from) {
+                        problem(vec![k("club_replay"), k("loads"), k(input)], format!("{m} has no output, input, coordinate or speed `{from}`"));
+                    }
+                }
+                if !spec.loads.contains_key(&spec.radial) {
+                    problem(vec![k("club_replay"), k("radial")], format!("the radial load `{}` is not one of the replay's loads", spec.radial));
+                }
+                for (name, from) in &spec.initial {
+                    if !state.contains(name) {
+                        problem(vec![k("club_replay"), k("initial"), k(name)], format!("{cm} has no coordinate or speed `{name}`{}", nearest(name, &state)));
+                    }
+                    if !swing_has(from) {
+                        problem(vec![k("club_replay"), k("initial"), k(name)], format!("{m} has no output, input, coordinate or speed `{from}`"));
+                    }
+                }
+            }
+        }
+        if let Some(up) = self.metrics.up {
+            let n = (up[0] * up[0] + up[1] * up[1] + up[2] * up[2]).sqrt();
+            if !(n.is_finite() && (n - 1.0).abs() < 1e-6) {
+                problem(vec![k("metrics"), k("up")], format!("`up` must be a unit vector, not one of length {n}"));
+            }
+        }
+        for (field, index) in [("plane_grip", self.metrics.plane_grip), ("plane_tip", self.metrics.plane_tip)] {
+            if let Some(i) = index.filter(|&i| i >= self.metrics.stick_points.len()) {
+                problem(vec![k("metrics"), k(field)], format!("point {i} is not among the {} stick points (0-based)", self.metrics.stick_points.len()));
+            }
+        }
+        // One problem per place: a name every club's model lacks is reported once.
+        let mut seen: Vec<Vec<Step>> = Vec::new();
+        out.retain(|p| {
+            let new = !seen.contains(&p.path);
+            seen.push(p.path.clone());
+            new
+        });
+        out
+    }
+
+    /// The problems as `FILE:LINE:COL: error: MESSAGE` lines, located in the
+    /// scenario's text.
+    pub fn render_problems(problems: &[Problem], file: &str, text: &str) -> String {
+        let mut s = String::new();
+        for p in problems {
+            let (line, col) = locate(text, &p.path);
+            s.push_str(&format!("{file}:{line}:{col}: error: {}\n", p.message));
+        }
+        let n = problems.len();
+        s.push_str(&format!("error: {file} has {n} problem{}", if n == 1 { "" } else { "s" }));
+        s
     }
 }

@@ -10,7 +10,7 @@
 
 use crate::metrics::{SwingMetrics, measure};
 use crate::objective::{Evaluation, Objective};
-use crate::scenario::{Scenario, ScenarioError};
+use crate::scenario::{Scenario, ScenarioError, ScenarioModels};
 use gsim_load::{LoadError, LoadOptions, LoadedModel};
 use gsim_system::{ModelInfo, System};
 use serde_json::{Map, Value, json};
@@ -40,15 +40,25 @@ pub enum StudyError {
         /// The bundled models.
         bundled: String,
     },
-    /// No shipped controls for this golfer and club.
-    #[error("no shipped controls for golfer `{golfer}` with club `{club}`; give a controls file (controls: {controls})")]
+    /// Neither shipped nor default controls give a value to a control.
+    #[error("golfer `{golfer}` with club `{club}`: the scenario ships no value for control `{missing}` and has no default for it (`default_controls`); give a controls file (controls: {controls})")]
     NoShippedControls {
         /// Golfer.
         golfer: String,
         /// Club.
         club: String,
+        /// The first control without a value.
+        missing: String,
         /// The model's controls.
         controls: String,
+    },
+    /// The scenario's initial state does not fit the model.
+    #[error("{scenario}: initial_state: {message}")]
+    InitialState {
+        /// The scenario file.
+        scenario: String,
+        /// What is wrong.
+        message: String,
     },
     /// Controls that do not fit the model.
     #[error("{origin}: {source}")]
@@ -109,6 +119,8 @@ impl StudyError {
 /// A scenario and the models it names, opened once each.
 pub struct Study {
     scenario: Arc<Scenario>,
+    /// The scenario's JSON text (to locate its problems).
+    text: String,
     /// The scenario file; `None` for the bundled reference scenario.
     file: Option<PathBuf>,
     /// Where the scenario's relative paths start.
@@ -121,14 +133,16 @@ impl Study {
     /// The reference scenario bundled with gsim (`models/golfer6.swing.json`).
     pub fn reference(load: &LoadOptions) -> Result<Study, StudyError> {
         let scenario = Scenario::parse(models::GOLFER6_SWING, "models/golfer6.swing.json")?;
-        Ok(Study::new(scenario, None, PathBuf::from(models::MODELS_DIR), load))
+        Study::new(scenario, models::GOLFER6_SWING.to_string(), None, PathBuf::from(models::MODELS_DIR), load)
     }
 
-    /// The scenario in `file`.
+    /// The scenario in `file`, checked against the models it names: every
+    /// problem is a located error.
     pub fn open(file: &Path, load: &LoadOptions) -> Result<Study, StudyError> {
-        let scenario = Scenario::read(file)?;
+        let text = std::fs::read_to_string(file).map_err(|source| ScenarioError::Io { path: file.display().to_string(), source })?;
+        let scenario = Scenario::parse(&text, &file.display().to_string())?;
         let dir = file.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf);
-        Ok(Study::new(scenario, Some(file.to_path_buf()), dir, load))
+        Study::new(scenario, text, Some(file.to_path_buf()), dir, load)
     }
 
     /// The scenario in `file`, or the reference one.
@@ -139,8 +153,33 @@ impl Study {
         }
     }
 
-    fn new(scenario: Scenario, file: Option<PathBuf>, dir: PathBuf, load: &LoadOptions) -> Study {
-        Study { scenario: Arc::new(scenario), file, dir, load: load.clone(), models: Mutex::new(BTreeMap::new()) }
+    fn new(scenario: Scenario, text: String, file: Option<PathBuf>, dir: PathBuf, load: &LoadOptions) -> Result<Study, StudyError> {
+        let study = Study { scenario: Arc::new(scenario), text, file, dir, load: load.clone(), models: Mutex::new(BTreeMap::new()) };
+        study.validate()?;
+        Ok(study)
+    }
+
+    /// Every name and value of the scenario against the models it names.
+    fn validate(&self) -> Result<(), StudyError> {
+        let scenario = &self.scenario;
+        let mut loaded = BTreeMap::new();
+        for club in scenario.clubs.keys() {
+            loaded.insert(club.clone(), self.model(scenario.model_file(club)?)?);
+        }
+        let replay = match &scenario.club_replay {
+            Some(spec) => Some(self.model(&spec.model)?),
+            None => None,
+        };
+        let models = ScenarioModels {
+            clubs: loaded.iter().map(|(c, m)| (c.clone(), m.system.info())).collect(),
+            replay: replay.as_ref().map(|m| m.system.info()),
+        };
+        let problems = scenario.problems(&models);
+        if problems.is_empty() {
+            Ok(())
+        } else {
+            Err(ScenarioError::Invalid(Scenario::render_problems(&problems, &self.label(), &self.text)).into())
+        }
     }
 
     /// The scenario.
@@ -187,7 +226,16 @@ impl Study {
         let club = club.unwrap_or(&scenario.default_club).to_string();
         let model = self.model(scenario.model_file(&club)?)?;
         let constants = scenario.constants(model.system.info(), &golfer, &club)?;
-        Ok(Setup { scenario: self.scenario.clone(), model, constants, golfer, club })
+        let initial = match &scenario.initial_state {
+            None => None,
+            Some(f) => {
+                let path = self.dir.join(f);
+                let state = sim_runtime::state::State::read(&path, model.system.info())
+                    .map_err(|e| StudyError::InitialState { scenario: self.label(), message: e.to_string() })?;
+                Some(state.y(model.system.info()).to_vec())
+            }
+        };
+        Ok(Setup { scenario: self.scenario.clone(), model, constants, golfer, club, initial })
     }
 }
 
@@ -204,6 +252,8 @@ pub struct Setup {
     pub golfer: String,
     /// Club name.
     pub club: String,
+    /// `[q, u]` every swing starts from, if the scenario gives one.
+    pub initial: Option<Vec<f64>>,
 }
 
 /// One recorded, scored and measured swing.
@@ -229,7 +279,11 @@ impl Setup {
 
     /// The model prepared for this golfer's swings.
     pub fn drive(&self) -> Result<Drive<'_>, StudyError> {
-        Ok(Drive::new(self.system(), &self.scenario.rules(), self.constants.clone())?)
+        let drive = Drive::new(self.system(), &self.scenario.rules(), self.constants.clone())?;
+        Ok(match &self.initial {
+            Some(y) => drive.with_initial_state(y.clone())?,
+            None => drive,
+        })
     }
 
     /// The objective of this golfer's swings.
@@ -237,14 +291,16 @@ impl Setup {
         Ok(Objective::new(self.drive()?, &self.scenario)?)
     }
 
-    /// The controls shipped for this golfer and club.
+    /// The controls shipped for this golfer and club, completed by the
+    /// scenario's default controls.
     pub fn shipped_controls(&self) -> Result<Vec<f64>, StudyError> {
-        let named = self.scenario.shipped_controls(&self.golfer, &self.club).ok_or_else(|| StudyError::NoShippedControls {
+        let named = self.scenario.controls_for(self.info(), &self.golfer, &self.club).map_err(|missing| StudyError::NoShippedControls {
             golfer: self.golfer.clone(),
             club: self.club.clone(),
+            missing,
             controls: control_names(self.info()).join(", "),
         })?;
-        self.named_controls(named, "shipped controls")
+        self.named_controls(&named, "shipped controls")
     }
 
     /// Controls from a file: an object of control name to seconds, or OPT
