@@ -29,10 +29,11 @@ fn benches(c: &mut Criterion) {
     c.bench_function("derive_and_linearize_golfer6", |b| b.iter(|| codegen::Interpreter::new(black_box(&golfer)).unwrap()));
     let interp = codegen::Interpreter::new(&golfer).unwrap();
     let x = inputs(&interp, &golfer);
-    let rhs = &interp.tapes[0].rhs;
-    let mut regs = vec![0.0; rhs.scratch_len()];
-    let mut out = vec![0.0; rhs.outputs.len()];
-    c.bench_function("interp_eqns1_rhs", |b| b.iter(|| rhs.eval(black_box(&x), &mut regs, &mut out)));
+    let mut regs = gsim_system::Scratch::for_system(&interp);
+    let mut out = vec![0.0; interp.tapes[0].rhs.outputs.len()];
+    c.bench_function("interp_eqns1_rhs", |b| {
+        b.iter(|| gsim_system::System::rhs(&interp, 0, black_box(&x), &mut regs, &mut out))
+    });
     let mut scratch = Vec::new();
     let mut full = vec![0.0; interp.full_len(0)];
     c.bench_function("interp_eqns1_full", |b| b.iter(|| interp.eval_full(0, black_box(&x), &mut scratch, &mut full)));

@@ -1,4 +1,17 @@
-//! The interpreter: evaluates a [`Tape`] without allocating.
+//! The interpreter: evaluates a model's tapes without compiling Rust and
+//! without allocating.
+//!
+//! [`Tape::eval`] is the reference evaluator: one operation per dispatch, one
+//! register per operation, simple enough to check by eye. [`Interpreter`]
+//! runs each tape in its [`CompiledTape`] form instead (see [`compiled`]):
+//! the same operations on the same operands, so the same bits as the
+//! reference and as the emitted Rust, several times faster.
+
+pub mod compiled;
+#[cfg(test)]
+mod tests;
+
+pub use compiled::CompiledTape;
 
 use crate::tape::{Op, Tape};
 
@@ -56,7 +69,19 @@ pub struct Interpreter {
     /// The kinematic-outputs tape.
     pub kinematic: Tape,
     info: gsim_system::ModelInfo,
+    /// What runs: `rhs` and `full` of each variant, compiled from `tapes`
+    /// when the interpreter is made.
+    fast: Vec<FastVariant>,
+    fast_aux: CompiledTape,
+    fast_kinematic: CompiledTape,
     scratch: usize,
+}
+
+/// The compiled forms of one variant's tapes.
+#[derive(Debug)]
+struct FastVariant {
+    rhs: CompiledTape,
+    full: CompiledTape,
 }
 
 impl Interpreter {
@@ -75,8 +100,15 @@ impl Interpreter {
         }
         let aux = eq.aux_tape().map_err(err)?;
         let kinematic = eq.kinematic_tape().map_err(err)?;
-        let scratch =
-            tapes.iter().map(|t| t.full.scratch_len()).chain([aux.scratch_len(), kinematic.scratch_len()]).max().unwrap_or(0);
+        let fast: Vec<FastVariant> =
+            tapes.iter().map(|t| FastVariant { rhs: CompiledTape::new(&t.rhs), full: CompiledTape::new(&t.full) }).collect();
+        let (fast_aux, fast_kinematic) = (CompiledTape::new(&aux), CompiledTape::new(&kinematic));
+        let scratch = fast
+            .iter()
+            .flat_map(|f| [f.rhs.scratch_len(), f.full.scratch_len()])
+            .chain([fast_aux.scratch_len(), fast_kinematic.scratch_len()])
+            .max()
+            .unwrap_or(0);
         Ok(Interpreter {
             layout: eq.layout.clone(),
             variant_names: eq.variants.iter().map(|v| v.name.clone()).collect(),
@@ -85,6 +117,9 @@ impl Interpreter {
             aux,
             kinematic,
             info: eq.info.clone(),
+            fast,
+            fast_aux,
+            fast_kinematic,
             scratch,
         })
     }
@@ -98,12 +133,24 @@ impl Interpreter {
     /// Evaluates everything for `variant` at the input vector
     /// `[t, q, u, constants, inputs]` (see [`crate::Layout`]).
     pub fn eval_full(&self, variant: usize, x: &[f64], scratch: &mut Vec<f64>, out: &mut [f64]) {
-        let t = &self.tapes[variant].full;
-        if scratch.len() < t.scratch_len() {
-            scratch.resize(t.scratch_len(), 0.0);
-        }
-        t.eval(x, scratch, out);
+        run(&self.fast[variant].full, x, scratch, out);
     }
+
+    /// The compiled form of the right-hand side (`full == false`) or full
+    /// tape of `variant`.
+    pub fn compiled(&self, variant: usize, full: bool) -> &CompiledTape {
+        let f = &self.fast[variant];
+        if full { &f.full } else { &f.rhs }
+    }
+}
+
+/// Evaluates `t`, growing `scratch` first if a caller made it too short (once;
+/// [`gsim_system::Scratch::for_system`] makes it long enough).
+fn run(t: &CompiledTape, x: &[f64], scratch: &mut Vec<f64>, out: &mut [f64]) {
+    if scratch.len() < t.scratch_len() {
+        scratch.resize(t.scratch_len(), 0.0);
+    }
+    t.eval(x, scratch, out);
 }
 
 impl gsim_system::System for Interpreter {
@@ -116,19 +163,19 @@ impl gsim_system::System for Interpreter {
     }
 
     fn rhs(&self, variant: usize, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
-        self.tapes[variant].rhs.eval(x, &mut scratch.0, out);
+        run(&self.fast[variant].rhs, x, &mut scratch.0, out);
     }
 
     fn full(&self, variant: usize, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
-        self.tapes[variant].full.eval(x, &mut scratch.0, out);
+        run(&self.fast[variant].full, x, &mut scratch.0, out);
     }
 
     fn aux(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
-        self.aux.eval(x, &mut scratch.0, out);
+        run(&self.fast_aux, x, &mut scratch.0, out);
     }
 
     fn kinematic(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
-        self.kinematic.eval(x, &mut scratch.0, out);
+        run(&self.fast_kinematic, x, &mut scratch.0, out);
     }
 
     fn backend(&self) -> &'static str {
