@@ -2,67 +2,134 @@
 //! actually runs.
 //!
 //! The reference evaluator ([`Tape::eval`]) dispatches one 32-byte [`Op`] per
-//! register and gives every operation its own register: on the reference
-//! model that is a mispredicted indirect branch per operation and a register
-//! file larger than L1. [`CompiledTape`] evaluates the same operations, on
-//! the same operands, to the same bits, but
+//! operation through one `match`: on the reference model that is an
+//! unpredictable indirect branch per operation, and loads and constants are
+//! dispatched like arithmetic. [`CompiledTape`] evaluates the same
+//! operations, on the same operands, in an order that respects every
+//! dependency, so every result has the same bits; but it
 //!
 //! - **preloads** the tape's constants (copied from a prebuilt array) and
 //!   inputs (copied from `x`) into the register file, so only arithmetic is
-//!   executed;
-//! - **fuses** a product used once into the sum or difference that consumes
-//!   it: `t = a*b; r = c + t` runs as one instruction computing `c + a*b`,
-//!   still two roundings (Rust never contracts to FMA);
-//! - **schedules** the operations into runs of one kind: a list scheduler
-//!   drains every ready operation of the kind with the most ready ones, so
-//!   dispatch happens once per run (a few hundred per tape) and each run is
-//!   a tight loop of independent operations the CPU overlaps. Operations are
-//!   pure, so running them in another dependency-respecting order gives the
-//!   same results bit for bit;
-//! - **allocates registers** by linear scan over that schedule (a value's
-//!   register is reused after its last use), so the register file stays in
-//!   L1;
-//! - **encodes** each instruction in one `u64` (four 16-bit register numbers)
-//!   and masks register numbers with the power-of-two register file size, so
-//!   the loop has no bounds checks. Rare operations (division, powers,
-//!   functions, `atan2`, eigenvalues) live in a side table.
+//!   dispatched;
+//! - **fuses** operations into superinstructions that chain them: a product
+//!   used once by a sum or difference joins it (`t = a*b; r = c + t` runs as
+//!   one instruction computing `c + a*b`, still two roundings: Rust never
+//!   contracts to FMA), and such a product-sum may absorb a product used once
+//!   as its factor (`e + (a*b)*c`) or a product-sum used once as its addend
+//!   (`(f + c*e) + a*b`, the sum-of-products chains of Kane's equations).
+//!   About half the tape's operations disappear into another instruction;
+//! - **schedules** the instructions into runs of one kind: a list scheduler
+//!   runs every ready instruction of one kind at a time, choosing the kind
+//!   that advances the longest remaining chain of kind changes. Dispatch
+//!   happens once per run (a few hundred per tape), and a run is a tight loop
+//!   of mostly independent instructions the CPU overlaps;
+//! - gives each instruction's result the **next register** in run order, so
+//!   a run writes a contiguous block and its instructions name only operands
+//!   (the register file stays well inside L1: a few thousand values);
+//! - **encodes** an instruction as 16-bit register numbers packed in one
+//!   `u64` (two for the five-operand chains) and masks them with the
+//!   power-of-two register file size, so the loops carry no bounds checks.
+//!   Rare operations (division, powers, functions, `atan2`, eigenvalues)
+//!   live in a side table of [`Op`]s and call the same helpers as
+//!   [`Tape::eval`].
 //!
 //! A tape that would need more than [`MAX_REGS`] registers keeps the
 //! reference evaluator.
 
 use crate::tape::{Op, Tape};
+use std::cell::Cell;
 use std::collections::VecDeque;
 
 /// Most registers the compact 16-bit encoding addresses.
 pub const MAX_REGS: usize = 1 << 16;
 
 /// Register file sizes (powers of two) an evaluation is specialized for.
-const SIZES: [usize; 4] = [1 << 10, 1 << 12, 1 << 14, 1 << 16];
+const SIZES: [usize; 7] = [1 << 10, 1 << 11, 1 << 12, 1 << 13, 1 << 14, 1 << 15, 1 << 16];
 
-/// What one instruction computes (`w` packs `a | b << 16 | c << 32 | d << 48`).
+/// What one instruction computes from its operands `[a, b, c, e, f]` (in
+/// encoding order). Every kind is a fixed composition of tape operations,
+/// evaluated in the tape's order of rounding.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Kind {
-    /// `d = a * b`
+    /// `a * b`
     Mul,
-    /// `d = a + b`
+    /// `a + b`
     Add,
-    /// `d = a - b`
+    /// `a - b`
     Sub,
-    /// `d = -a`
+    /// `-a`
     Neg,
-    /// `d = a * b + c`
+    /// `a * b + c`
     MulAdd,
-    /// `d = c + a * b`
+    /// `c + a * b`
     AddMul,
-    /// `d = c - a * b`
+    /// `c - a * b`
     SubMul,
-    /// `d = a * b - c`
+    /// `a * b - c`
     MulSub,
+    /// `e + (a * b) * c`
+    AddMulL,
+    /// `e + a * (b * c)`
+    AddMulR,
+    /// `e - (a * b) * c`
+    SubMulL,
+    /// `e - a * (b * c)`
+    SubMulR,
+    /// `(f + c * e) + a * b`
+    AddAddMul,
+    /// `(f + c * e) - a * b`
+    SubAddMul,
+    /// `(f - c * e) + a * b`
+    AddSubMul,
+    /// `(f - c * e) - a * b`
+    SubSubMul,
     /// The next entries of the side table.
     Rare,
 }
 
-const N_KINDS: usize = 9;
+const N_KINDS: usize = Kind::Rare as usize + 1;
+
+impl Kind {
+    /// Operands in the encoding.
+    fn arity(self) -> usize {
+        match self {
+            Kind::Neg => 1,
+            Kind::Mul | Kind::Add | Kind::Sub => 2,
+            Kind::MulAdd | Kind::AddMul | Kind::SubMul | Kind::MulSub => 3,
+            Kind::AddMulL | Kind::AddMulR | Kind::SubMulL | Kind::SubMulR => 4,
+            Kind::AddAddMul | Kind::SubAddMul | Kind::AddSubMul | Kind::SubSubMul => 5,
+            Kind::Rare => 0,
+        }
+    }
+
+    /// The kind that results from fusing a single-use `producer` into
+    /// operand `pos` of `self` (its operands take that operand's place), if
+    /// that is one of the kinds above and `rules` allows it.
+    fn fuse(self, pos: usize, producer: Kind, rules: u32) -> Option<Kind> {
+        use Kind::*;
+        let (kind, group) = match (self, pos, producer) {
+            (AddMul, 0, Mul) => (AddMulL, RULE_TRIPLE),
+            (AddMul, 1, Mul) => (AddMulR, RULE_TRIPLE),
+            (SubMul, 0, Mul) => (SubMulL, RULE_TRIPLE),
+            (SubMul, 1, Mul) => (SubMulR, RULE_TRIPLE),
+            (AddMul, 2, AddMul) => (AddAddMul, RULE_CHAIN),
+            (SubMul, 2, AddMul) => (SubAddMul, RULE_CHAIN),
+            (AddMul, 2, SubMul) => (AddSubMul, RULE_CHAIN),
+            (SubMul, 2, SubMul) => (SubSubMul, RULE_CHAIN),
+            _ => return None,
+        };
+        (rules & group != 0).then_some(kind)
+    }
+}
+
+/// Fusion rule: a product used once as a factor of a fused product-sum
+/// (`e + (a * b) * c`).
+pub const RULE_TRIPLE: u32 = 1;
+/// Fusion rule: a fused product-sum used once as the addend of another
+/// (`(f + c * e) + a * b`, sum-of-products chains).
+pub const RULE_CHAIN: u32 = 2;
+/// Every fusion rule.
+pub const RULES_ALL: u32 = RULE_TRIPLE | RULE_CHAIN;
 
 /// `len` consecutive instructions of one kind (for [`Kind::Rare`], side
 /// table entries).
@@ -91,11 +158,12 @@ struct Packed {
     /// Register `consts.len() + k` holds input slot `input_slots[k]`.
     input_slots: Vec<u32>,
     runs: Vec<Run>,
-    /// The instructions of every arithmetic run, in order.
+    /// Instructions of at most four operands, in order.
     code: Vec<u64>,
-    /// Rare operations, operands already register numbers, and their
-    /// destination registers.
-    rare: Vec<(Op, u32)>,
+    /// Instructions of five operands, in order.
+    code2: Vec<[u64; 2]>,
+    /// Rare operations, operands already register numbers.
+    rare: Vec<Op>,
     /// Register of each output.
     outputs: Vec<u32>,
     /// Registers used.
@@ -104,26 +172,14 @@ struct Packed {
     size: usize,
 }
 
-/// One instruction before register allocation: a tape operation, or a
-/// product fused into the sum or difference that consumes it. Operands are
-/// tape registers.
-#[derive(Clone, Copy, Debug)]
+/// One instruction before encoding: a tape operation, or several fused.
+/// Operands are tape registers.
+#[derive(Clone, Debug)]
 struct Macro {
     kind: Kind,
     /// The tape operation that writes the result.
     at: u32,
-    args: [u32; 3],
-}
-
-impl Macro {
-    fn operands(&self, tape: &Tape) -> Vec<u32> {
-        match self.kind {
-            Kind::Neg => vec![self.args[0]],
-            Kind::Mul | Kind::Add | Kind::Sub => self.args[..2].to_vec(),
-            Kind::MulAdd | Kind::AddMul | Kind::SubMul | Kind::MulSub => self.args.to_vec(),
-            Kind::Rare => operands(&tape.ops[self.at as usize]),
-        }
-    }
+    args: Vec<u32>,
 }
 
 /// Operand registers of a tape operation.
@@ -156,8 +212,8 @@ fn rename(op: &Op, f: impl Fn(u32) -> u32) -> Op {
 
 /// The value of a rare operation (operands in `r`), exactly as
 /// [`Tape::eval`] computes it.
-fn rare_value(op: &Op, r: &[f64]) -> f64 {
-    let v = |a: u32| r[a as usize];
+fn rare_value(op: &Op, r: &[Cell<f64>]) -> f64 {
+    let v = |a: u32| r[a as usize].get();
     match *op {
         Op::Input(_) | Op::Const(_) => unreachable!("loads are preloaded, never executed"),
         Op::Add(a, b) => v(a) + v(b),
@@ -179,13 +235,20 @@ fn rare_value(op: &Op, r: &[f64]) -> f64 {
 impl CompiledTape {
     /// Compiles `tape`.
     pub fn new(tape: &Tape) -> CompiledTape {
-        Self::with_limit(tape, MAX_REGS)
+        Self::with_options(tape, MAX_REGS, RULES_ALL)
     }
 
     /// Compiles `tape`, keeping the reference evaluator if it would need more
     /// than `max_regs` registers (at most [`MAX_REGS`]).
     pub fn with_limit(tape: &Tape, max_regs: usize) -> CompiledTape {
-        let form = match Packed::build(tape, max_regs.min(MAX_REGS)) {
+        Self::with_options(tape, max_regs, RULES_ALL)
+    }
+
+    /// Compiles `tape` with register limit `max_regs` (see
+    /// [`CompiledTape::with_limit`]) and only the fusion rules in `rules`
+    /// (`RULE_*` bits; products always fuse into sums and differences).
+    pub fn with_options(tape: &Tape, max_regs: usize, rules: u32) -> CompiledTape {
+        let form = match Packed::build(tape, max_regs.min(MAX_REGS), rules) {
             Some(p) => Form::Packed(p),
             None => Form::Reference(tape.clone()),
         };
@@ -205,11 +268,11 @@ impl CompiledTape {
         }
     }
 
-    /// Instructions dispatched per evaluation (fused products count once,
+    /// Instructions dispatched per evaluation (fused operations count once,
     /// loads not at all), and runs of one kind they form.
     pub fn instructions_and_runs(&self) -> (usize, usize) {
         match &self.form {
-            Form::Packed(p) => (p.code.len() + p.rare.len(), p.runs.len()),
+            Form::Packed(p) => (p.code.len() + p.code2.len() + p.rare.len(), p.runs.len()),
             Form::Reference(t) => (t.ops.len(), t.ops.len()),
         }
     }
@@ -223,7 +286,10 @@ impl CompiledTape {
                 s if s == SIZES[0] => p.exec::<{ SIZES[0] }>(x, scratch, out),
                 s if s == SIZES[1] => p.exec::<{ SIZES[1] }>(x, scratch, out),
                 s if s == SIZES[2] => p.exec::<{ SIZES[2] }>(x, scratch, out),
-                _ => p.exec::<{ SIZES[3] }>(x, scratch, out),
+                s if s == SIZES[3] => p.exec::<{ SIZES[3] }>(x, scratch, out),
+                s if s == SIZES[4] => p.exec::<{ SIZES[4] }>(x, scratch, out),
+                s if s == SIZES[5] => p.exec::<{ SIZES[5] }>(x, scratch, out),
+                _ => p.exec::<{ SIZES[6] }>(x, scratch, out),
             },
             Form::Reference(t) => t.eval(x, scratch, out),
         }
@@ -233,7 +299,7 @@ impl CompiledTape {
 impl Packed {
     /// Fuses, schedules, allocates and encodes; `None` if more than
     /// `max_regs` registers would be needed.
-    fn build(tape: &Tape, max_regs: usize) -> Option<Packed> {
+    fn build(tape: &Tape, max_regs: usize, rules: u32) -> Option<Packed> {
         let n = tape.ops.len();
         // Only what the outputs need.
         let mut live = vec![false; n];
@@ -255,56 +321,15 @@ impl Packed {
                 }
             }
         }
-        let mut is_output = vec![false; n];
         for &o in &tape.outputs {
-            is_output[o as usize] = true;
+            // An output is needed after the last instruction: never fused.
+            uses[o as usize] = u32::MAX;
         }
-        // Fusion: a product used once, by a sum or difference, joins it.
-        let single_product = |r: u32| -> Option<(u32, u32)> {
-            match tape.ops[r as usize] {
-                Op::Mul(a, b) if uses[r as usize] == 1 && !is_output[r as usize] => Some((a, b)),
-                _ => None,
-            }
-        };
-        let mut absorbed = vec![false; n];
-        let mut macros: Vec<Macro> = Vec::new();
-        for (i, op) in tape.ops.iter().enumerate() {
-            if !live[i] || !op.is_arith() {
-                continue;
-            }
-            let at = i as u32;
-            let m = |kind, args| Macro { kind, at, args };
-            let fused = match *op {
-                Op::Add(x, y) => match (single_product(y), single_product(x)) {
-                    (Some((a, b)), _) => Some((y, m(Kind::AddMul, [a, b, x]))),
-                    (None, Some((a, b))) => Some((x, m(Kind::MulAdd, [a, b, y]))),
-                    _ => None,
-                },
-                Op::Sub(x, y) => match (single_product(y), single_product(x)) {
-                    (Some((a, b)), _) => Some((y, m(Kind::SubMul, [a, b, x]))),
-                    (None, Some((a, b))) => Some((x, m(Kind::MulSub, [a, b, y]))),
-                    _ => None,
-                },
-                _ => None,
-            };
-            macros.push(match (fused, *op) {
-                (Some((p, mac)), _) => {
-                    absorbed[p as usize] = true;
-                    mac
-                }
-                (None, Op::Add(a, b)) => m(Kind::Add, [a, b, 0]),
-                (None, Op::Sub(a, b)) => m(Kind::Sub, [a, b, 0]),
-                (None, Op::Mul(a, b)) => m(Kind::Mul, [a, b, 0]),
-                (None, Op::Neg(a)) => m(Kind::Neg, [a, 0, 0]),
-                _ => m(Kind::Rare, [0; 3]),
-            });
-        }
-        // A product is absorbed only by a later operation, after it was
-        // already listed: drop it now.
-        macros.retain(|m| !absorbed[m.at as usize]);
-        let order = schedule(tape, &macros);
+        let macros = fuse(tape, &live, &uses, rules);
+        let order = schedule(&macros);
 
-        // Registers: constants, then inputs, then temporaries by linear scan.
+        // Registers: constants, inputs, then each instruction's result in
+        // the order they run, so a run writes consecutive registers.
         let mut reg = vec![u32::MAX; n];
         let mut consts = Vec::new();
         let mut input_slots = Vec::new();
@@ -320,68 +345,39 @@ impl Packed {
                 input_slots.push(*s);
             }
         }
-        let first_temp = (consts.len() + input_slots.len()) as u32;
-        if first_temp as usize > max_regs {
+        let n_regs = consts.len() + input_slots.len() + order.len();
+        if n_regs > max_regs {
             return None;
         }
-        let args_of: Vec<Vec<u32>> = order.iter().map(|&k| macros[k].operands(tape)).collect();
-        const NEVER: usize = usize::MAX;
-        let mut last_use = vec![0usize; n];
-        for (p, args) in args_of.iter().enumerate() {
-            for &a in args {
-                last_use[a as usize] = p;
-            }
-        }
-        for &o in &tape.outputs {
-            last_use[o as usize] = NEVER;
-        }
-        let mut free: Vec<u32> = Vec::new();
-        let mut n_regs = first_temp;
         let mut runs: Vec<Run> = Vec::new();
-        let mut code = Vec::with_capacity(order.len());
+        let mut code = Vec::new();
+        let mut code2 = Vec::new();
         let mut rare = Vec::new();
-        for (p, (&k, args)) in order.iter().zip(&args_of).enumerate() {
-            let m = macros[k];
-            // Operands dying here free their registers before the result
-            // takes one: an instruction reads all operands, then writes.
-            for &a in args {
-                if last_use[a as usize] == p && reg[a as usize] >= first_temp {
-                    last_use[a as usize] = NEVER;
-                    free.push(reg[a as usize]);
-                }
-            }
-            let d = match free.pop() {
-                Some(d) => d,
-                None => {
-                    n_regs += 1;
-                    n_regs - 1
-                }
-            };
-            if n_regs as usize > max_regs {
-                return None;
-            }
+        for (p, &k) in order.iter().enumerate() {
+            let m = &macros[k];
             let r = |x: u32| reg[x as usize];
             if m.kind == Kind::Rare {
-                rare.push((rename(&tape.ops[m.at as usize], r), d));
+                rare.push(rename(&tape.ops[m.at as usize], r));
             } else {
-                let [a, b, c] = m.args;
-                let (a, b, c) = match m.kind {
-                    Kind::Neg => (r(a), 0, 0),
-                    Kind::Mul | Kind::Add | Kind::Sub => (r(a), r(b), 0),
-                    _ => (r(a), r(b), r(c)),
-                };
-                code.push(u64::from(a) | u64::from(b) << 16 | u64::from(c) << 32 | u64::from(d) << 48);
+                let mut w = [0u64; 2];
+                for (j, &a) in m.args.iter().enumerate() {
+                    w[j / 4] |= u64::from(r(a)) << (16 * (j % 4));
+                }
+                if m.kind.arity() > 4 {
+                    code2.push(w);
+                } else {
+                    code.push(w[0]);
+                }
             }
-            reg[m.at as usize] = d;
+            reg[m.at as usize] = (consts.len() + input_slots.len() + p) as u32;
             match runs.last_mut() {
                 Some(run) if run.kind == m.kind => run.len += 1,
                 _ => runs.push(Run { kind: m.kind, len: 1 }),
             }
         }
         let outputs = tape.outputs.iter().map(|&o| reg[o as usize]).collect();
-        let n_regs = n_regs as usize;
         let size = *SIZES.iter().find(|&&s| s >= n_regs)?;
-        Some(Packed { consts, input_slots, runs, code, rare, outputs, n_regs, size })
+        Some(Packed { consts, input_slots, runs, code, code2, rare, outputs, n_regs, size })
     }
 
     /// Runs the instructions in a register file of `N` (a power of two at
@@ -390,57 +386,148 @@ impl Packed {
     fn exec<const N: usize>(&self, x: &[f64], scratch: &mut [f64], out: &mut [f64]) {
         debug_assert!(N.is_power_of_two() && self.n_regs <= N);
         let regs: &mut [f64; N] = (&mut scratch[..N]).try_into().expect("a slice of N");
-        let (loaded, _) = regs.split_at_mut(self.consts.len() + self.input_slots.len());
-        let (k, inputs) = loaded.split_at_mut(self.consts.len());
+        let n_loads = self.consts.len() + self.input_slots.len();
+        let (k, inputs) = regs[..n_loads].split_at_mut(self.consts.len());
         k.copy_from_slice(&self.consts);
         for (r, &s) in inputs.iter_mut().zip(&self.input_slots) {
             *r = x[s as usize];
         }
-        const M16: u64 = 0xffff;
+        // Cells: each run writes its block of registers while reading any.
+        let regs: &[Cell<f64>; N] =
+            Cell::from_mut(&mut regs[..]).as_slice_of_cells().try_into().expect("a slice of N");
         let m = N - 1;
-        let a = |w: u64| (w & M16) as usize & m;
-        let b = |w: u64| (w >> 16 & M16) as usize & m;
-        let c = |w: u64| (w >> 32 & M16) as usize & m;
-        let d = |w: u64| (w >> 48) as usize & m;
+        let get = |w: u64, j: u32| regs[(w >> (16 * j)) as usize & 0xffff & m].get();
         let mut code = &self.code[..];
+        let mut code2 = &self.code2[..];
         let mut rare = &self.rare[..];
+        let mut dst = &regs[n_loads..self.n_regs];
         for run in &self.runs {
             let len = run.len as usize;
-            if run.kind == Kind::Rare {
-                let (now, rest) = rare.split_at(len);
-                rare = rest;
-                for (op, dst) in now {
-                    let v = rare_value(op, &regs[..]);
-                    regs[*dst as usize & m] = v;
-                }
-                continue;
+            let (now_dst, rest) = dst.split_at(len);
+            dst = rest;
+            macro_rules! one_word {
+                (|$a:ident, $b:ident, $c:ident, $e:ident| $value:expr) => {{
+                    let (now, rest) = code.split_at(len);
+                    code = rest;
+                    for (&w, d) in now.iter().zip(now_dst) {
+                        let $a = || get(w, 0);
+                        let $b = || get(w, 1);
+                        let $c = || get(w, 2);
+                        let $e = || get(w, 3);
+                        d.set($value);
+                    }
+                }};
             }
-            let (now, rest) = code.split_at(len);
-            code = rest;
+            macro_rules! two_words {
+                (|$a:ident, $b:ident, $c:ident, $e:ident, $f:ident| $value:expr) => {{
+                    let (now, rest) = code2.split_at(len);
+                    code2 = rest;
+                    for (&[w, v], d) in now.iter().zip(now_dst) {
+                        let $a = || get(w, 0);
+                        let $b = || get(w, 1);
+                        let $c = || get(w, 2);
+                        let $e = || get(w, 3);
+                        let $f = || get(v, 0);
+                        d.set($value);
+                    }
+                }};
+            }
             match run.kind {
-                Kind::Mul => now.iter().for_each(|&w| regs[d(w)] = regs[a(w)] * regs[b(w)]),
-                Kind::Add => now.iter().for_each(|&w| regs[d(w)] = regs[a(w)] + regs[b(w)]),
-                Kind::Sub => now.iter().for_each(|&w| regs[d(w)] = regs[a(w)] - regs[b(w)]),
-                Kind::Neg => now.iter().for_each(|&w| regs[d(w)] = -regs[a(w)]),
-                Kind::MulAdd => now.iter().for_each(|&w| regs[d(w)] = regs[a(w)] * regs[b(w)] + regs[c(w)]),
-                Kind::AddMul => now.iter().for_each(|&w| regs[d(w)] = regs[c(w)] + regs[a(w)] * regs[b(w)]),
-                Kind::SubMul => now.iter().for_each(|&w| regs[d(w)] = regs[c(w)] - regs[a(w)] * regs[b(w)]),
-                Kind::MulSub => now.iter().for_each(|&w| regs[d(w)] = regs[a(w)] * regs[b(w)] - regs[c(w)]),
-                Kind::Rare => unreachable!("handled above"),
+                Kind::Mul => one_word!(|a, b, _c, _e| a() * b()),
+                Kind::Add => one_word!(|a, b, _c, _e| a() + b()),
+                Kind::Sub => one_word!(|a, b, _c, _e| a() - b()),
+                Kind::Neg => one_word!(|a, _b, _c, _e| -a()),
+                Kind::MulAdd => one_word!(|a, b, c, _e| a() * b() + c()),
+                Kind::AddMul => one_word!(|a, b, c, _e| c() + a() * b()),
+                Kind::SubMul => one_word!(|a, b, c, _e| c() - a() * b()),
+                Kind::MulSub => one_word!(|a, b, c, _e| a() * b() - c()),
+                Kind::AddMulL => one_word!(|a, b, c, e| e() + (a() * b()) * c()),
+                Kind::AddMulR => one_word!(|a, b, c, e| e() + a() * (b() * c())),
+                Kind::SubMulL => one_word!(|a, b, c, e| e() - (a() * b()) * c()),
+                Kind::SubMulR => one_word!(|a, b, c, e| e() - a() * (b() * c())),
+                Kind::AddAddMul => two_words!(|a, b, c, e, f| (f() + c() * e()) + a() * b()),
+                Kind::SubAddMul => two_words!(|a, b, c, e, f| (f() + c() * e()) - a() * b()),
+                Kind::AddSubMul => two_words!(|a, b, c, e, f| (f() - c() * e()) + a() * b()),
+                Kind::SubSubMul => two_words!(|a, b, c, e, f| (f() - c() * e()) - a() * b()),
+                Kind::Rare => {
+                    let (now, rest) = rare.split_at(len);
+                    rare = rest;
+                    for (op, d) in now.iter().zip(now_dst) {
+                        d.set(rare_value(op, regs));
+                    }
+                }
             }
         }
         for (o, &r) in out.iter_mut().zip(&self.outputs) {
-            *o = regs[r as usize & m];
+            *o = regs[r as usize & m].get();
         }
     }
 }
 
-/// Orders the instructions into runs of one kind: repeatedly takes the kind
-/// with the most ready instructions and runs every ready instruction of it,
-/// including those that become ready meanwhile (a run executes in order, so
-/// it may contain its own dependencies). Returns indices into `macros`.
-fn schedule(tape: &Tape, macros: &[Macro]) -> Vec<usize> {
+/// Turns the live arithmetic of `tape` into instructions: each product used
+/// once by a sum or difference joins it, then single-use results join their
+/// user where [`Kind::fuse`] has a kind for it. `uses` counts uses by live
+/// operations (outputs count as infinitely many).
+fn fuse(tape: &Tape, live: &[bool], uses: &[u32], rules: u32) -> Vec<Macro> {
     let n = tape.ops.len();
+    // The instruction computing each register, while it may still be fused.
+    let mut by_reg: Vec<Option<Macro>> = vec![None; n];
+    let single = |by_reg: &[Option<Macro>], r: u32| by_reg[r as usize].as_ref().filter(|_| uses[r as usize] == 1).map(|m| m.kind);
+    let mut done: Vec<u32> = Vec::new();
+    for (i, op) in tape.ops.iter().enumerate() {
+        if !live[i] || !op.is_arith() {
+            continue;
+        }
+        let at = i as u32;
+        let mac = |kind, args: &[u32]| Macro { kind, at, args: args.to_vec() };
+        let product = |by_reg: &[Option<Macro>], r: u32| single(by_reg, r) == Some(Kind::Mul);
+        let mut m = match *op {
+            Op::Add(x, y) if product(&by_reg, y) => {
+                let p = by_reg[y as usize].take().expect("a product");
+                mac(Kind::AddMul, &[p.args[0], p.args[1], x])
+            }
+            Op::Add(x, y) if product(&by_reg, x) => {
+                let p = by_reg[x as usize].take().expect("a product");
+                mac(Kind::MulAdd, &[p.args[0], p.args[1], y])
+            }
+            Op::Sub(x, y) if product(&by_reg, y) => {
+                let p = by_reg[y as usize].take().expect("a product");
+                mac(Kind::SubMul, &[p.args[0], p.args[1], x])
+            }
+            Op::Sub(x, y) if product(&by_reg, x) => {
+                let p = by_reg[x as usize].take().expect("a product");
+                mac(Kind::MulSub, &[p.args[0], p.args[1], y])
+            }
+            Op::Add(a, b) => mac(Kind::Add, &[a, b]),
+            Op::Sub(a, b) => mac(Kind::Sub, &[a, b]),
+            Op::Mul(a, b) => mac(Kind::Mul, &[a, b]),
+            Op::Neg(a) => mac(Kind::Neg, &[a]),
+            _ => mac(Kind::Rare, &operands(op)),
+        };
+        // One more fusion: the addend first (sum chains), then the factors.
+        if m.kind != Kind::Rare {
+            for pos in [2, 0, 1] {
+                let Some(&r) = m.args.get(pos) else { continue };
+                let Some(kind) = single(&by_reg, r).and_then(|pk| m.kind.fuse(pos, pk, rules)) else { continue };
+                let p = by_reg[r as usize].take().expect("a single-use instruction");
+                m.args.splice(pos..=pos, p.args);
+                m.kind = kind;
+                debug_assert_eq!(m.args.len(), kind.arity());
+                break;
+            }
+        }
+        by_reg[i] = Some(m);
+        done.push(at);
+    }
+    done.into_iter().filter_map(|r| by_reg[r as usize].take()).collect()
+}
+
+/// Orders the instructions into runs of one kind: repeatedly picks a kind and
+/// runs every ready instruction of it, including those that become ready
+/// meanwhile (a run executes in order, so it may contain its own
+/// dependencies). Returns indices into `macros`.
+fn schedule(macros: &[Macro]) -> Vec<usize> {
+    let n = macros.iter().map(|m| m.at as usize + 1).max().unwrap_or(0);
     let mut index = vec![usize::MAX; n];
     for (k, m) in macros.iter().enumerate() {
         index[m.at as usize] = k;
@@ -448,8 +535,8 @@ fn schedule(tape: &Tape, macros: &[Macro]) -> Vec<usize> {
     let mut pending = vec![0u32; macros.len()];
     let mut users: Vec<Vec<usize>> = vec![Vec::new(); macros.len()];
     for (k, m) in macros.iter().enumerate() {
-        for a in m.operands(tape) {
-            let p = index[a as usize];
+        for &a in &m.args {
+            let p = index.get(a as usize).copied().unwrap_or(usize::MAX);
             if p != usize::MAX {
                 pending[k] += 1;
                 users[p].push(k);
@@ -463,8 +550,21 @@ fn schedule(tape: &Tape, macros: &[Macro]) -> Vec<usize> {
         }
     }
     let mut order = Vec::with_capacity(macros.len());
+    // Kind changes on the longest way from each instruction to the end:
+    // the kind of the ready instruction with the most still ahead runs next
+    // (ties: the kind with more ready), so the longest chain of kind
+    // changes advances with every run.
+    let mut height = vec![0usize; macros.len()];
+    for k in (0..macros.len()).rev() {
+        // `macros` is in tape order, so users come later.
+        for &u in &users[k] {
+            height[k] = height[k].max(height[u] + usize::from(macros[u].kind != macros[k].kind));
+        }
+    }
     loop {
-        let kind = (0..N_KINDS).max_by_key(|&k| ready[k].len()).expect("kinds");
+        let kind = (0..N_KINDS)
+            .max_by_key(|&k| (ready[k].iter().map(|&i| height[i] + 1).max().unwrap_or(0), ready[k].len()))
+            .expect("kinds");
         if ready[kind].is_empty() {
             break;
         }

@@ -4,7 +4,7 @@
 //! pattern, for random tapes (proptest) and for every tape of the reference
 //! model at random and extreme states.
 
-use super::compiled::{CompiledTape, MAX_REGS};
+use super::compiled::{CompiledTape, MAX_REGS, RULE_CHAIN, RULE_TRIPLE, RULES_ALL};
 use crate::expr::F1;
 use crate::tape::{Op, Tape};
 use proptest::prelude::*;
@@ -46,7 +46,8 @@ fn check(t: &Tape, x: &[f64]) {
     let mut want = vec![0.0; t.outputs.len()];
     let mut regs = vec![f64::NAN; t.scratch_len()];
     t.eval(x, &mut regs, &mut want);
-    for c in [CompiledTape::new(t), CompiledTape::with_limit(t, 0)] {
+    let forms = [CompiledTape::new(t), CompiledTape::with_options(t, MAX_REGS, 0), CompiledTape::with_limit(t, 0)];
+    for c in forms {
         let mut got = vec![0.0; t.outputs.len()];
         let mut scratch = vec![12345.0; c.scratch_len()];
         for _ in 0..2 {
@@ -88,7 +89,7 @@ fn every_operation_at_special_values() {
 
 #[test]
 fn fused_products_every_way_round() {
-    // Each product is used once, by a sum or a difference, on either side.
+    // Every fused kind, each product or product-sum used once.
     let ops = vec![
         Op::Input(0),
         Op::Input(1),
@@ -101,21 +102,55 @@ fn fused_products_every_way_round() {
         Op::Sub(1, 7), // c - a*b
         Op::Mul(2, 2), // 9
         Op::Sub(9, 1), // a*b - c
-        Op::Mul(4, 6), // 11
+        Op::Mul(4, 6), // 11: stays a product
         Op::Mul(8, 10),
-        Op::Add(11, 12), // both sides products: one fused
+        Op::Add(11, 12), // 13: c + a*b
         Op::Sub(13, 13),
-        Op::Neg(14),
+        Op::Neg(14), // 15
+        Op::Mul(0, 1),
+        Op::Mul(16, 2),
+        Op::Add(15, 17), // 18: e + (a*b)*c
+        Op::Mul(1, 2),
+        Op::Mul(0, 19),
+        Op::Sub(18, 20), // 21: e - a*(b*c)
+        Op::Mul(0, 0),
+        Op::Add(21, 22), // 23: c + a*b, absorbed by 25
+        Op::Mul(1, 1),
+        Op::Add(23, 24), // 25: (f + c*e) + a*b
+        Op::Mul(2, 2),
+        Op::Sub(25, 26), // 27: absorbed by 29
+        Op::Mul(0, 2),
+        Op::Sub(27, 28), // 29: (f - c*e) - a*b
+        Op::Mul(1, 2),
+        Op::Add(29, 30), // 31: absorbed by 33
+        Op::Mul(0, 1),
+        Op::Sub(31, 32), // 33: (f + c*e) - a*b
+        Op::Mul(2, 0),
+        Op::Sub(1, 34), // 35: absorbed by 37
+        Op::Mul(0, 0),
+        Op::Add(35, 36), // 37: (f - c*e) + a*b
+        Op::Mul(1, 0),
+        Op::Mul(38, 2),
+        Op::Sub(33, 39), // 40: e - (a*b)*c
+        Op::Mul(2, 1),
+        Op::Mul(0, 41),
+        Op::Add(40, 42), // 43: e + a*(b*c)
     ];
-    let t = tape(3, ops, vec![15, 13, 4]);
-    let c = CompiledTape::new(&t);
-    assert!(c.is_packed());
-    // Loads vanish and five products fuse: 16 operations, 3 loads.
-    assert_eq!(c.instructions_and_runs().0, 16 - 3 - 5);
+    let t = tape(3, ops, vec![43, 37, 13, 4]);
+    // 44 operations, 3 loads; 17 products join a sum or difference, then
+    // each rule fuses four more (the chain rule alone six: 18 and 40 stay
+    // plain product-sums, so 21 and 43 can absorb them).
+    let count = |rules| {
+        let c = CompiledTape::with_options(&t, MAX_REGS, rules);
+        assert!(c.is_packed());
+        c.instructions_and_runs().0
+    };
+    assert_eq!([0, RULE_TRIPLE, RULE_CHAIN, RULES_ALL].map(count), [24, 20, 18, 16]);
     for &a in &SPECIAL {
         for &b in &SPECIAL {
             check(&t, &[a, b, 0.75]);
             check(&t, &[b, -0.0, a]);
+            check(&t, &[-0.0, a, b]);
         }
     }
 }
@@ -161,27 +196,70 @@ fn too_many_registers_keeps_the_reference_evaluator() {
 }
 
 #[test]
-fn registers_are_reused() {
-    // A long chain needs few live values: the register file stays small.
+fn register_file_is_the_least_power_of_two_that_fits() {
     let mut ops = vec![Op::Input(0), Op::Input(1)];
-    for i in 2..5000u32 {
+    for i in 2..3000u32 {
         ops.push(if i % 3 == 0 { Op::Mul(i - 1, i - 2) } else { Op::Add(i - 1, i % 2) });
     }
-    let t = tape(2, ops, vec![4999, 4000]);
+    let t = tape(2, ops, vec![2999, 2000]);
     let c = CompiledTape::new(&t);
-    assert_eq!(c.scratch_len(), 1024);
+    let (instructions, _) = c.instructions_and_runs();
+    assert!(instructions < 2998);
+    assert_eq!(c.scratch_len(), (instructions + 2).next_power_of_two().max(1024));
     check(&t, &[0.999, 1e-3]);
 }
 
+#[test]
+fn every_fusion_rule_set_agrees() {
+    // Sums of products of two and three factors, signs mixed, chains of
+    // several lengths.
+    let mut ops = vec![Op::Input(0), Op::Input(1), Op::Input(2), Op::Input(3)];
+    let mut acc = 3u32;
+    for i in 0..300u32 {
+        let p = ops.len() as u32;
+        ops.push(Op::Mul(i % 4, (i / 4) % 4));
+        let q = if i % 3 == 0 {
+            ops.push(Op::Mul(p, (i / 16) % 4));
+            p + 1
+        } else {
+            p
+        };
+        ops.push(if i % 5 < 2 { Op::Sub(acc, q) } else { Op::Add(acc, q) });
+        acc = ops.len() as u32 - 1;
+        if i % 7 == 6 {
+            // End the chain: a fresh sum starts from an input.
+            ops.push(Op::Mul(acc, acc));
+            acc = ops.len() as u32 - 1;
+        }
+    }
+    let t = tape(4, ops, vec![acc, 40, 41]);
+    let mut counts = Vec::new();
+    for rules in 0..=RULES_ALL {
+        counts.push(CompiledTape::with_options(&t, MAX_REGS, rules).instructions_and_runs().0);
+    }
+    assert!(counts[0] > counts[RULE_TRIPLE as usize].max(counts[RULE_CHAIN as usize]), "{counts:?}");
+    assert!(counts[RULES_ALL as usize] < counts[RULE_TRIPLE as usize].min(counts[RULE_CHAIN as usize]), "{counts:?}");
+    for x in [[0.5, -1.25, 3.0, 0.1], [-0.0, 0.0, 1.0, -1.0], [1e200, 1e200, -1e-200, f64::NAN]] {
+        for rules in 0..=RULES_ALL {
+            let c = CompiledTape::with_options(&t, MAX_REGS, rules);
+            let mut want = vec![0.0; 3];
+            t.eval(&x, &mut vec![0.0; t.scratch_len()], &mut want);
+            let mut got = vec![0.0; 3];
+            c.eval(&x, &mut vec![0.0; c.scratch_len()], &mut got);
+            assert!(want.iter().zip(&got).all(|(&w, &g)| same(w, g)), "rules {rules}: {want:?} {got:?}");
+        }
+    }
+}
+
 /// A random tape: `n_inputs` inputs, a few constants, then operations on
-/// anything earlier; outputs anywhere.
+/// anything earlier; outputs anywhere, and the last value.
 fn random_tape() -> impl Strategy<Value = (Tape, Vec<f64>)> {
     let value = prop_oneof![
         3 => -4.0f64..4.0,
         1 => prop::sample::select(SPECIAL.to_vec()),
         1 => any::<f64>(),
     ];
-    let op = (0u8..24, any::<u32>(), any::<u32>(), any::<[u32; 4]>(), -6i32..7);
+    let op = (0u8..30, any::<u32>(), any::<u32>(), any::<[u32; 4]>(), -6i32..7);
     (1usize..5, prop::collection::vec(value.clone(), 0..4), prop::collection::vec(op, 1..80), prop::collection::vec(any::<u32>(), 1..10))
         .prop_flat_map(move |(ni, consts, ops, outs)| (Just((ni, consts, ops, outs)), prop::collection::vec(value.clone(), ni)))
         .prop_map(|((ni, consts, spec, outs), x)| {
@@ -192,6 +270,24 @@ fn random_tape() -> impl Strategy<Value = (Tape, Vec<f64>)> {
                 // Mostly recent operands, as in real tapes, sometimes far.
                 let pick = |r: u32| if r % 4 == 0 { r / 4 % i } else { i - 1 - (r / 4 % i.min(8)) };
                 let (a, b) = (pick(p), pick(q));
+                if kind >= 24 {
+                    // A sum of products of two or three factors, signs
+                    // mixed, as in Kane's equations: every step used once
+                    // by the next, so the chain fuses.
+                    let mut acc = a;
+                    for step in 0..2 + p % 5 {
+                        let f = |k: usize| pick(m[k % 4].rotate_left(step * 8));
+                        ops.push(Op::Mul(f(0), f(1)));
+                        if (q >> step) & 1 == 1 {
+                            let t = ops.len() as u32 - 1;
+                            ops.push(if (q >> (step + 8)) & 1 == 1 { Op::Mul(t, f(2)) } else { Op::Mul(f(3), t) });
+                        }
+                        let t = ops.len() as u32 - 1;
+                        ops.push(if (q >> (step + 16)) & 1 == 1 { Op::Sub(acc, t) } else { Op::Add(acc, t) });
+                        acc = ops.len() as u32 - 1;
+                    }
+                    continue;
+                }
                 ops.push(match kind {
                     0..=5 => Op::Mul(a, b),
                     6..=9 => Op::Add(a, b),
@@ -208,7 +304,8 @@ fn random_tape() -> impl Strategy<Value = (Tape, Vec<f64>)> {
                 });
             }
             let n = ops.len() as u32;
-            let outputs = outs.into_iter().map(|o| o % n).collect();
+            // The last value too: it usually depends on much of the rest.
+            let outputs = outs.into_iter().map(|o| o % n).chain([n - 1]).collect();
             (tape(ni, ops, outputs), x)
         })
 }
@@ -292,6 +389,6 @@ fn reference_model_runs_fewer_longer_instructions() {
         let t = &it.tapes[v].rhs;
         let (instructions, runs) = it.compiled(v, false).instructions_and_runs();
         assert!(instructions * 4 < t.ops.len() * 3, "variant {v}: {instructions} of {} operations", t.ops.len());
-        assert!(runs * 10 < instructions, "variant {v}: {runs} runs");
+        assert!(runs * 6 < instructions, "variant {v}: {runs} runs");
     }
 }
