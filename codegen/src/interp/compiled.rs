@@ -174,21 +174,52 @@ struct Packed {
 
 /// One instruction before encoding: a tape operation, or several fused.
 /// Operands are tape registers.
-#[derive(Clone, Debug)]
+#[derive(Clone, Copy, Debug)]
 struct Macro {
     kind: Kind,
     /// The tape operation that writes the result.
     at: u32,
-    args: Vec<u32>,
+    args: Args,
+}
+
+/// Up to six operands (an eigenvalue's six matrix entries), without
+/// allocating.
+#[derive(Clone, Copy, Debug, Default)]
+struct Args {
+    v: [u32; 6],
+    len: usize,
+}
+
+impl Args {
+    fn new(a: &[u32]) -> Args {
+        let mut v = [0; 6];
+        v[..a.len()].copy_from_slice(a);
+        Args { v, len: a.len() }
+    }
+
+    fn get(&self) -> &[u32] {
+        &self.v[..self.len]
+    }
+
+    /// Operand `pos` replaced by `with`.
+    fn splice(&self, pos: usize, with: &[u32]) -> Args {
+        let a = self.get();
+        let mut v = [0; 6];
+        let n = a.len() - 1 + with.len();
+        v[..pos].copy_from_slice(&a[..pos]);
+        v[pos..pos + with.len()].copy_from_slice(with);
+        v[pos + with.len()..n].copy_from_slice(&a[pos + 1..]);
+        Args { v, len: n }
+    }
 }
 
 /// Operand registers of a tape operation.
-fn operands(op: &Op) -> Vec<u32> {
+fn operands(op: &Op) -> Args {
     match *op {
-        Op::Input(_) | Op::Const(_) => vec![],
-        Op::Add(a, b) | Op::Sub(a, b) | Op::Mul(a, b) | Op::Div(a, b) | Op::Pow(a, b) | Op::Atan2(a, b) => vec![a, b],
-        Op::Neg(a) | Op::Powi(a, _) | Op::F1(_, a) => vec![a],
-        Op::Eig3(_, m) => m.to_vec(),
+        Op::Input(_) | Op::Const(_) => Args::default(),
+        Op::Add(a, b) | Op::Sub(a, b) | Op::Mul(a, b) | Op::Div(a, b) | Op::Pow(a, b) | Op::Atan2(a, b) => Args::new(&[a, b]),
+        Op::Neg(a) | Op::Powi(a, _) | Op::F1(_, a) => Args::new(&[a]),
+        Op::Eig3(_, m) => Args::new(&m),
     }
 }
 
@@ -308,7 +339,7 @@ impl Packed {
         }
         for i in (0..n).rev() {
             if live[i] {
-                for a in operands(&tape.ops[i]) {
+                for &a in operands(&tape.ops[i]).get() {
                     live[a as usize] = true;
                 }
             }
@@ -316,7 +347,7 @@ impl Packed {
         let mut uses = vec![0u32; n];
         for (i, op) in tape.ops.iter().enumerate() {
             if live[i] {
-                for a in operands(op) {
+                for &a in operands(op).get() {
                     uses[a as usize] += 1;
                 }
             }
@@ -360,7 +391,7 @@ impl Packed {
                 rare.push(rename(&tape.ops[m.at as usize], r));
             } else {
                 let mut w = [0u64; 2];
-                for (j, &a) in m.args.iter().enumerate() {
+                for (j, &a) in m.args.get().iter().enumerate() {
                     w[j / 4] |= u64::from(r(a)) << (16 * (j % 4));
                 }
                 if m.kind.arity() > 4 {
@@ -479,40 +510,40 @@ fn fuse(tape: &Tape, live: &[bool], uses: &[u32], rules: u32) -> Vec<Macro> {
             continue;
         }
         let at = i as u32;
-        let mac = |kind, args: &[u32]| Macro { kind, at, args: args.to_vec() };
+        let mac = |kind, args: &[u32]| Macro { kind, at, args: Args::new(args) };
         let product = |by_reg: &[Option<Macro>], r: u32| single(by_reg, r) == Some(Kind::Mul);
         let mut m = match *op {
             Op::Add(x, y) if product(&by_reg, y) => {
                 let p = by_reg[y as usize].take().expect("a product");
-                mac(Kind::AddMul, &[p.args[0], p.args[1], x])
+                mac(Kind::AddMul, &[p.args.v[0], p.args.v[1], x])
             }
             Op::Add(x, y) if product(&by_reg, x) => {
                 let p = by_reg[x as usize].take().expect("a product");
-                mac(Kind::MulAdd, &[p.args[0], p.args[1], y])
+                mac(Kind::MulAdd, &[p.args.v[0], p.args.v[1], y])
             }
             Op::Sub(x, y) if product(&by_reg, y) => {
                 let p = by_reg[y as usize].take().expect("a product");
-                mac(Kind::SubMul, &[p.args[0], p.args[1], x])
+                mac(Kind::SubMul, &[p.args.v[0], p.args.v[1], x])
             }
             Op::Sub(x, y) if product(&by_reg, x) => {
                 let p = by_reg[x as usize].take().expect("a product");
-                mac(Kind::MulSub, &[p.args[0], p.args[1], y])
+                mac(Kind::MulSub, &[p.args.v[0], p.args.v[1], y])
             }
             Op::Add(a, b) => mac(Kind::Add, &[a, b]),
             Op::Sub(a, b) => mac(Kind::Sub, &[a, b]),
             Op::Mul(a, b) => mac(Kind::Mul, &[a, b]),
             Op::Neg(a) => mac(Kind::Neg, &[a]),
-            _ => mac(Kind::Rare, &operands(op)),
+            _ => Macro { kind: Kind::Rare, at, args: operands(op) },
         };
         // One more fusion: the addend first (sum chains), then the factors.
         if m.kind != Kind::Rare {
             for pos in [2, 0, 1] {
-                let Some(&r) = m.args.get(pos) else { continue };
+                let Some(&r) = m.args.get().get(pos) else { continue };
                 let Some(kind) = single(&by_reg, r).and_then(|pk| m.kind.fuse(pos, pk, rules)) else { continue };
                 let p = by_reg[r as usize].take().expect("a single-use instruction");
-                m.args.splice(pos..=pos, p.args);
+                m.args = m.args.splice(pos, p.args.get());
                 m.kind = kind;
-                debug_assert_eq!(m.args.len(), kind.arity());
+                debug_assert_eq!(m.args.len, kind.arity());
                 break;
             }
         }
@@ -532,17 +563,32 @@ fn schedule(macros: &[Macro]) -> Vec<usize> {
     for (k, m) in macros.iter().enumerate() {
         index[m.at as usize] = k;
     }
+    // Producer → users, as offsets into one array.
+    let index = &index;
+    let producers = |m: &Macro| {
+        let args = m.args;
+        args.v.into_iter().take(args.len).filter_map(move |a| index.get(a as usize).copied().filter(|&p| p != usize::MAX))
+    };
     let mut pending = vec![0u32; macros.len()];
-    let mut users: Vec<Vec<usize>> = vec![Vec::new(); macros.len()];
+    let mut start = vec![0usize; macros.len() + 1];
     for (k, m) in macros.iter().enumerate() {
-        for &a in &m.args {
-            let p = index.get(a as usize).copied().unwrap_or(usize::MAX);
-            if p != usize::MAX {
-                pending[k] += 1;
-                users[p].push(k);
-            }
+        for p in producers(m) {
+            pending[k] += 1;
+            start[p + 1] += 1;
         }
     }
+    for k in 0..macros.len() {
+        start[k + 1] += start[k];
+    }
+    let mut fill = start.clone();
+    let mut flat = vec![0usize; start[macros.len()]];
+    for (k, m) in macros.iter().enumerate() {
+        for p in producers(m) {
+            flat[fill[p]] = k;
+            fill[p] += 1;
+        }
+    }
+    let users = |k: usize| &flat[start[k]..start[k + 1]];
     let mut ready: Vec<VecDeque<usize>> = (0..N_KINDS).map(|_| VecDeque::new()).collect();
     for (k, m) in macros.iter().enumerate() {
         if pending[k] == 0 {
@@ -557,7 +603,7 @@ fn schedule(macros: &[Macro]) -> Vec<usize> {
     let mut height = vec![0usize; macros.len()];
     for k in (0..macros.len()).rev() {
         // `macros` is in tape order, so users come later.
-        for &u in &users[k] {
+        for &u in users(k) {
             height[k] = height[k].max(height[u] + usize::from(macros[u].kind != macros[k].kind));
         }
     }
@@ -570,7 +616,7 @@ fn schedule(macros: &[Macro]) -> Vec<usize> {
         }
         while let Some(k) = ready[kind].pop_front() {
             order.push(k);
-            for &u in &users[k] {
+            for &u in users(k) {
                 pending[u] -= 1;
                 if pending[u] == 0 {
                     ready[macros[u].kind as usize].push_back(u);

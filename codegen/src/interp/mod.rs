@@ -62,7 +62,8 @@ pub struct Interpreter {
     pub variant_names: Vec<String>,
     /// Held inputs of each variant (input indices), in lock order.
     pub held: Vec<Vec<u32>>,
-    /// The tapes of each variant.
+    /// The tapes of each variant. The interpreter runs their
+    /// [`CompiledTape`] forms, made from these when it is made.
     pub tapes: Vec<crate::VariantTapes>,
     /// The auxiliary tape.
     pub aux: Tape,

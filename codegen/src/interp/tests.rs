@@ -268,7 +268,7 @@ fn random_tape() -> impl Strategy<Value = (Tape, Vec<f64>)> {
             for (kind, p, q, m, n) in spec {
                 let i = ops.len() as u32;
                 // Mostly recent operands, as in real tapes, sometimes far.
-                let pick = |r: u32| if r % 4 == 0 { r / 4 % i } else { i - 1 - (r / 4 % i.min(8)) };
+                let pick = |r: u32| if r.is_multiple_of(4) { r / 4 % i } else { i - 1 - (r / 4 % i.min(8)) };
                 let (a, b) = (pick(p), pick(q));
                 if kind >= 24 {
                     // A sum of products of two or three factors, signs
