@@ -1,4 +1,17 @@
-//! The interpreter: evaluates a [`Tape`] without allocating.
+//! The interpreter: evaluates a model's tapes without compiling Rust and
+//! without allocating.
+//!
+//! [`Tape::eval`] is the reference evaluator: one operation per dispatch, one
+//! register per operation, simple enough to check by eye. [`Interpreter`]
+//! runs each tape in its [`CompiledTape`] form instead (see [`compiled`]):
+//! the same operations on the same operands, so the same bits as the
+//! reference and as the emitted Rust, several times faster.
+
+pub mod compiled;
+#[cfg(test)]
+mod tests;
+
+pub use compiled::CompiledTape;
 
 use crate::tape::{Op, Tape};
 
@@ -49,7 +62,8 @@ pub struct Interpreter {
     pub variant_names: Vec<String>,
     /// Held inputs of each variant (input indices), in lock order.
     pub held: Vec<Vec<u32>>,
-    /// The tapes of each variant.
+    /// The tapes of each variant. The interpreter runs their
+    /// [`CompiledTape`] forms, made from these when it is made.
     pub tapes: Vec<crate::VariantTapes>,
     /// The auxiliary tape.
     pub aux: Tape,
@@ -60,7 +74,21 @@ pub struct Interpreter {
     /// The energy tape.
     pub energy: Tape,
     info: gsim_system::ModelInfo,
+    /// What runs: `rhs` and `full` of each variant, compiled from `tapes`
+    /// when the interpreter is made.
+    fast: Vec<FastVariant>,
+    fast_aux: CompiledTape,
+    fast_kinematic: CompiledTape,
+    fast_constraints: CompiledTape,
+    fast_energy: CompiledTape,
     scratch: usize,
+}
+
+/// The compiled forms of one variant's tapes.
+#[derive(Debug)]
+struct FastVariant {
+    rhs: CompiledTape,
+    full: CompiledTape,
 }
 
 impl Interpreter {
@@ -81,10 +109,14 @@ impl Interpreter {
         let kinematic = eq.kinematic_tape().map_err(err)?;
         let constraints = eq.constraint_tape().map_err(err)?;
         let energy = eq.energy_tape().map_err(err)?;
-        let scratch = tapes
+        let fast: Vec<FastVariant> =
+            tapes.iter().map(|t| FastVariant { rhs: CompiledTape::new(&t.rhs), full: CompiledTape::new(&t.full) }).collect();
+        let (fast_aux, fast_kinematic) = (CompiledTape::new(&aux), CompiledTape::new(&kinematic));
+        let (fast_constraints, fast_energy) = (CompiledTape::new(&constraints), CompiledTape::new(&energy));
+        let scratch = fast
             .iter()
-            .map(|t| t.full.scratch_len())
-            .chain([aux.scratch_len(), kinematic.scratch_len(), constraints.scratch_len(), energy.scratch_len()])
+            .flat_map(|f| [f.rhs.scratch_len(), f.full.scratch_len()])
+            .chain([fast_aux.scratch_len(), fast_kinematic.scratch_len(), fast_constraints.scratch_len(), fast_energy.scratch_len()])
             .max()
             .unwrap_or(0);
         Ok(Interpreter {
@@ -97,6 +129,11 @@ impl Interpreter {
             constraints,
             energy,
             info: eq.info.clone(),
+            fast,
+            fast_aux,
+            fast_kinematic,
+            fast_constraints,
+            fast_energy,
             scratch,
         })
     }
@@ -110,12 +147,24 @@ impl Interpreter {
     /// Evaluates everything for `variant` at the input vector
     /// `[t, q, u, constants, inputs]` (see [`crate::Layout`]).
     pub fn eval_full(&self, variant: usize, x: &[f64], scratch: &mut Vec<f64>, out: &mut [f64]) {
-        let t = &self.tapes[variant].full;
-        if scratch.len() < t.scratch_len() {
-            scratch.resize(t.scratch_len(), 0.0);
-        }
-        t.eval(x, scratch, out);
+        run(&self.fast[variant].full, x, scratch, out);
     }
+
+    /// The compiled form of the right-hand side (`full == false`) or full
+    /// tape of `variant`.
+    pub fn compiled(&self, variant: usize, full: bool) -> &CompiledTape {
+        let f = &self.fast[variant];
+        if full { &f.full } else { &f.rhs }
+    }
+}
+
+/// Evaluates `t`, growing `scratch` first if a caller made it too short (once;
+/// [`gsim_system::Scratch::for_system`] makes it long enough).
+fn run(t: &CompiledTape, x: &[f64], scratch: &mut Vec<f64>, out: &mut [f64]) {
+    if scratch.len() < t.scratch_len() {
+        scratch.resize(t.scratch_len(), 0.0);
+    }
+    t.eval(x, scratch, out);
 }
 
 impl gsim_system::System for Interpreter {
@@ -128,27 +177,27 @@ impl gsim_system::System for Interpreter {
     }
 
     fn rhs(&self, variant: usize, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
-        self.tapes[variant].rhs.eval(x, &mut scratch.0, out);
+        run(&self.fast[variant].rhs, x, &mut scratch.0, out);
     }
 
     fn full(&self, variant: usize, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
-        self.tapes[variant].full.eval(x, &mut scratch.0, out);
+        run(&self.fast[variant].full, x, &mut scratch.0, out);
     }
 
     fn aux(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
-        self.aux.eval(x, &mut scratch.0, out);
+        run(&self.fast_aux, x, &mut scratch.0, out);
     }
 
     fn kinematic(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
-        self.kinematic.eval(x, &mut scratch.0, out);
+        run(&self.fast_kinematic, x, &mut scratch.0, out);
     }
 
     fn constraints(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
-        self.constraints.eval(x, &mut scratch.0, out);
+        run(&self.fast_constraints, x, &mut scratch.0, out);
     }
 
     fn energy(&self, x: &[f64], scratch: &mut gsim_system::Scratch, out: &mut [f64]) {
-        self.energy.eval(x, &mut scratch.0, out);
+        run(&self.fast_energy, x, &mut scratch.0, out);
     }
 
     fn backend(&self) -> &'static str {
