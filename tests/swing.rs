@@ -127,11 +127,12 @@ fn compiled_and_interpreted_equations_give_the_same_swing() {
     let a = metrics(&compiled, &g, &CONTROLS);
     let b = metrics(&interpreted, &g, &CONTROLS);
     let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1.0);
+    let both = |x: Option<f64>, y: Option<f64>| close(x.expect("measured"), y.expect("measured"));
     assert!(close(a.clubhead_speed, b.clubhead_speed), "{} vs {}", a.clubhead_speed, b.clubhead_speed);
     assert!(close(a.impact_time, b.impact_time));
-    assert!(close(a.lead_cm, b.lead_cm) && close(a.toe_down_cm, b.toe_down_cm));
-    assert!(close(a.dynamic_loft_deg, b.dynamic_loft_deg) && close(a.dynamic_close_deg, b.dynamic_close_deg));
-    assert!(close(a.radial_force, b.radial_force));
+    assert!(both(a.lead_cm, b.lead_cm) && both(a.toe_down_cm, b.toe_down_cm));
+    assert!(both(a.dynamic_loft_deg, b.dynamic_loft_deg) && both(a.dynamic_close_deg, b.dynamic_close_deg));
+    assert!(both(a.radial_force, b.radial_force));
     assert_eq!(a.phases.len(), b.phases.len());
     assert_eq!(a.steps, b.steps);
 }
@@ -192,10 +193,12 @@ fn shipped_controls_give_a_proper_swing_for_every_golfer_and_club() {
             let controls = sim_runtime::controls::control_vector(g.system.info(), named).unwrap();
             let swing = g.swing();
             let m = metrics(&swing, &g, &controls);
-            assert!(m.face_deviation_deg.abs() < 2.0, "{golfer}/{club}: face {} deg off the target line", m.face_deviation_deg);
+            let face = m.face_deviation_deg.expect("the reference scenario measures the face");
+            assert!(face.abs() < 2.0, "{golfer}/{club}: face {face} deg off the target line");
             // The reference geometry puts the ball out of reach of fast
             // swings (README, "The ball"): bound the miss, do not hide it.
-            assert!(m.miss_distance_cm < 80.0, "{golfer}/{club}: the clubhead misses the ball by {} cm", m.miss_distance_cm);
+            let miss = m.miss_distance_cm.expect("the reference scenario measures the miss");
+            assert!(miss < 80.0, "{golfer}/{club}: the clubhead misses the ball by {miss} cm");
             let objective = Objective::new(g.swing(), &g.scenario).unwrap();
             let e = objective.evaluate(&controls, &DriveOptions::default()).unwrap();
             for (p, v) in g.scenario.penalties.iter().zip(&e.parts) {

@@ -54,6 +54,20 @@ pub struct Residuals {
     pub velocity_row: Option<usize>,
 }
 
+/// A state's worst violation of its constraints beyond
+/// [`CONSISTENCY_TOLERANCE`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Violation {
+    /// The row, named (`` `TRAILGRIP` (component 2) ``).
+    pub row: String,
+    /// `position` or `velocity`.
+    pub level: &'static str,
+    /// Its residual.
+    pub residual: f64,
+    /// Its unit.
+    pub unit: String,
+}
+
 /// What one projection did.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Projection {
@@ -226,6 +240,22 @@ impl<'a> ConstraintSet<'a> {
         r
     }
 
+    /// The worst violation at `(t, y)` beyond [`CONSISTENCY_TOLERANCE`]
+    /// (position rows first), if any: a state a run must not start from.
+    pub fn violation(&mut self, t: f64, y: &[f64]) -> Option<Violation> {
+        let r = self.residuals(t, y);
+        let tol = CONSISTENCY_TOLERANCE;
+        if let Some(row) = r.position_row.filter(|_| !(r.position <= tol)) {
+            return Some(Violation { row: self.position_row_name(row).to_string(), level: "position", residual: r.position, unit: self.position_row_unit(row).to_string() });
+        }
+        r.velocity_row.filter(|_| !(r.velocity <= tol)).map(|row| Violation {
+            row: self.velocity_row_name(row).to_string(),
+            level: "velocity",
+            residual: r.velocity,
+            unit: "per second".to_string(),
+        })
+    }
+
     fn velocity_residual(&self, row: usize, u: &[f64]) -> f64 {
         let l = self.layout;
         let nu = u.len();
@@ -294,41 +324,40 @@ impl<'a> ConstraintSet<'a> {
         }
         let nq = self.info.coordinates.len();
         let cols: Vec<usize> = (0..nq).filter(|&j| free[j]).collect();
-        let norm = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let largest = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let length = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
         self.evaluate(t, y);
         let mut r: Vec<f64> = self.values[l.position..l.position + np].to_vec();
-        let mut worst = norm(&r);
         let mut iterations = 0;
-        while worst > PROJECTION_TOLERANCE && iterations < max_iterations {
-            if !worst.is_finite() {
-                return Err(ConstraintError::NonFinite(format!("position residual {worst}")));
+        while largest(&r) > PROJECTION_TOLERANCE && iterations < max_iterations {
+            if !largest(&r).is_finite() {
+                return Err(ConstraintError::NonFinite(format!("position residual {}", largest(&r))));
             }
             iterations += 1;
             let j = DMatrix::from_fn(np, cols.len(), |i, c| self.values[l.jacobian + i * nq + cols[c]]);
             let step = min_norm_solve(j, DVector::from_iterator(np, r.iter().map(|v| -v)));
-            // Damped: halve the step until the residual falls (a guess far
-            // from the loop); a projection takes the full step.
-            let mut alpha = 1.0;
+            // Damped: halve the step until the residual's length falls (a
+            // guess far from the loop); a projection takes the full step.
+            let before = length(&r);
             let q0: Vec<f64> = y[..nq].to_vec();
+            let mut alpha = 1.0;
             loop {
                 for (c, &k) in cols.iter().enumerate() {
                     y[k] = q0[k] + alpha * step[c];
                 }
                 self.evaluate(t, y);
-                let trial = norm(&self.values[l.position..l.position + np]);
-                if trial < worst || !strict || alpha < 1e-6 {
+                let trial = length(&self.values[l.position..l.position + np]);
+                if trial < before || !strict || alpha < 1e-4 {
                     break;
                 }
                 alpha *= 0.5;
             }
             r.copy_from_slice(&self.values[l.position..l.position + np]);
-            let now = norm(&r);
-            if strict && now >= worst && alpha < 1e-6 {
+            if strict && alpha < 1e-4 && length(&r) >= before {
                 break;
             }
-            worst = now;
         }
-        if strict && worst > PROJECTION_TOLERANCE {
+        if strict && largest(&r) > PROJECTION_TOLERANCE {
             let row = (0..np).max_by(|&a, &b| r[a].abs().total_cmp(&r[b].abs())).unwrap_or(0);
             return Err(ConstraintError::NoConvergence {
                 iterations,

@@ -864,25 +864,10 @@ impl Dynamics<'_, '_> {
         if self.constraints.is_empty() {
             return Ok(());
         }
+        if let Some(v) = self.constraints.violation(0.0, y) {
+            return Err(DriveError::Inconsistent { row: v.row, level: v.level, residual: v.residual, unit: v.unit, tolerance: CONSISTENCY_TOLERANCE });
+        }
         let r = self.constraints.residuals(0.0, y);
-        if let Some(row) = r.position_row.filter(|_| !(r.position <= CONSISTENCY_TOLERANCE)) {
-            return Err(DriveError::Inconsistent {
-                row: self.constraints.position_row_name(row).to_string(),
-                level: "position",
-                residual: r.position,
-                unit: self.constraints.position_row_unit(row).to_string(),
-                tolerance: CONSISTENCY_TOLERANCE,
-            });
-        }
-        if let Some(row) = r.velocity_row.filter(|_| !(r.velocity <= CONSISTENCY_TOLERANCE)) {
-            return Err(DriveError::Inconsistent {
-                row: self.constraints.velocity_row_name(row).to_string(),
-                level: "velocity",
-                residual: r.velocity,
-                unit: "(per second)".to_string(),
-                tolerance: CONSISTENCY_TOLERANCE,
-            });
-        }
         let locks: Vec<usize> = (0..held.len()).filter(|&l| held[l]).collect();
         self.constraints.check_rank(0.0, y, &locks)?;
         self.residual_max = r.position;

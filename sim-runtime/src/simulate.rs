@@ -78,17 +78,10 @@ pub fn simulate(system: &dyn System, x0: &[f64], options: &SimulateOptions) -> R
     ode.set_dependent_speeds(&mut y);
     let held = &info.variants[options.variant].locks;
     if !ode.constraints.is_empty() {
-        let r = ode.constraints.residuals(t0, &y);
-        for (row, value, level) in [(r.position_row, r.position, "position"), (r.velocity_row, r.velocity, "velocity")] {
-            if let Some(row) = row.filter(|_| !(value <= CONSISTENCY_TOLERANCE)) {
-                let (name, unit) = if level == "position" {
-                    (ode.constraints.position_row_name(row).to_string(), ode.constraints.position_row_unit(row).to_string())
-                } else {
-                    (ode.constraints.velocity_row_name(row).to_string(), "(per second)".to_string())
-                };
-                return Err(DriveError::Inconsistent { row: name, level, residual: value, unit, tolerance: CONSISTENCY_TOLERANCE });
-            }
+        if let Some(v) = ode.constraints.violation(t0, &y) {
+            return Err(DriveError::Inconsistent { row: v.row, level: v.level, residual: v.residual, unit: v.unit, tolerance: CONSISTENCY_TOLERANCE });
         }
+        let r = ode.constraints.residuals(t0, &y);
         ode.constraints.check_rank(t0, &y, held)?;
         ode.residual_max = r.position;
     }

@@ -2,29 +2,10 @@
 //! format, STATE JSON handling, EVAL, SWING and OPT JSON keys (CONTRACT.md),
 //! the files `swing --out` writes, and `optimize --resume`.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use common::*;
 use std::process::Command;
-
-fn gsim(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gsim")).args(args).output().expect("gsim runs");
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
-}
-
-fn models() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models")
-}
-
-fn model(name: &str) -> String {
-    models().join(name).display().to_string()
-}
-
-fn scratch(name: &str, text: &str) -> String {
-    let dir = std::env::temp_dir().join(format!("gsim-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p.display().to_string()
-}
 
 #[test]
 fn a_reader_that_goes_away_ends_the_command_quietly() {
@@ -133,16 +114,6 @@ fn every_command_has_help() {
         assert_eq!(code, 0);
         assert!(out.contains("Usage"), "{out}");
     }
-}
-
-fn scratch_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("gsim-cli-{}", std::process::id())).join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
-fn json(text: &str) -> serde_json::Value {
-    serde_json::from_str(text).unwrap_or_else(|e| panic!("not JSON ({e}): {text}"))
 }
 
 #[test]
@@ -266,7 +237,7 @@ fn optimize_holds_the_scenarios_fixed_controls() {
     let bad = scratch("bad-fixed.json", &scenario.to_string());
     let (code, _, err) = gsim(&["optimize", "--scenario", &bad, "--budget", "60"]);
     assert_eq!(code, 1);
-    assert!(err.contains("unknown control `TORSO.offset` in fixed"), "{err}");
+    assert!(err.contains(&format!("{bad}:1:")) && err.contains("has no control `TORSO.offset`") && err.contains("did you mean `TORSO.onset`?"), "{err}");
     let (code, _, err) = gsim(&["swing", "--scenario", "/nonexistent/scenario.json"]);
     assert_eq!(code, 1);
     assert!(err.contains("cannot read /nonexistent/scenario.json"), "{err}");

@@ -32,9 +32,21 @@ impl From<usize> for Step {
 /// `text` — of its key, for the last step of an object path, so the
 /// message points at the name — or of the deepest step found.
 pub fn locate(text: &str, path: &[Step]) -> (usize, usize) {
+    find(text, path).0
+}
+
+/// Whether the whole of `path` is in `text`.
+pub fn contains(text: &str, path: &[Step]) -> bool {
+    find(text, path).1
+}
+
+/// The position of the deepest step of `path` found in `text`, and whether
+/// every step was.
+fn find(text: &str, path: &[Step]) -> ((usize, usize), bool) {
     let bytes = text.as_bytes();
     let mut s = Scanner { b: bytes, i: 0 };
     let mut best = 0usize;
+    let mut reached = 0usize;
     s.skip_ws();
     for (depth, step) in path.iter().enumerate() {
         let last = depth + 1 == path.len();
@@ -66,6 +78,7 @@ pub fn locate(text: &str, path: &[Step]) -> (usize, usize) {
                 if !found {
                     break;
                 }
+                reached = depth + 1;
             }
             (Step::Index(n), Some(b'[')) => {
                 s.i += 1;
@@ -89,11 +102,12 @@ pub fn locate(text: &str, path: &[Step]) -> (usize, usize) {
                 if !found {
                     break;
                 }
+                reached = depth + 1;
             }
             _ => break,
         }
     }
-    line_col(text, best)
+    (line_col(text, best), reached == path.len())
 }
 
 fn line_col(text: &str, offset: usize) -> (usize, usize) {
@@ -184,9 +198,9 @@ mod tests {
     fn keys_and_indices_are_found_where_they_are_written() {
         let text = "{\n  \"a\": 1,\n  \"b\": {\"c\": [10, {\"d\": \"x\"}], \"e\": true},\n  \"f\": \"q\\\"r\"\n}";
         assert_eq!(locate(text, &["a".into()]), (2, 3));
-        assert_eq!(locate(text, &["b".into(), "e".into()]), (3, 42));
+        assert_eq!(locate(text, &["b".into(), "e".into()]), (3, 32));
         assert_eq!(locate(text, &["b".into(), "c".into(), 1.into(), "d".into()]), (3, 20));
-        assert_eq!(locate(text, &["b".into(), "c".into(), 0.into()]), (3, 13));
+        assert_eq!(locate(text, &["b".into(), "c".into(), 0.into()]), (3, 15));
         assert_eq!(locate(text, &["f".into()]), (4, 3));
         // A step not there: the deepest found.
         assert_eq!(locate(text, &["b".into(), "zz".into()]), (3, 8));

@@ -10,7 +10,7 @@
 
 use sim_runtime::controls::{ControlError, SearchSpace};
 use sim_runtime::drive::{DriveRules, ReleaseRule};
-use crate::locate::{Step, locate};
+use crate::locate::{Step, contains, locate};
 use gsim_system::ModelInfo;
 use sim_runtime::controls::control_names;
 use sim_runtime::muscle::Eccentric;
@@ -645,14 +645,88 @@ impl Scenario {
 
     /// The problems as `FILE:LINE:COL: error: MESSAGE` lines, located in the
     /// scenario's text.
-    pub fn render_problems(problems: &[Problem], file: &str, text: &str) -> String {
+    pub fn render_problems(problems: &[Problem], sources: &[ScenarioSource]) -> String {
         let mut s = String::new();
         for p in problems {
-            let (line, col) = locate(text, &p.path);
-            s.push_str(&format!("{file}:{line}:{col}: error: {}\n", p.message));
+            // The file that writes the value: the scenario, or one it extends.
+            let source = sources.iter().find(|src| contains(&src.text, &p.path)).unwrap_or(&sources[0]);
+            let (line, col) = locate(&source.text, &p.path);
+            s.push_str(&format!("{}:{line}:{col}: error: {}\n", source.label, p.message));
         }
         let n = problems.len();
-        s.push_str(&format!("error: {file} has {n} problem{}", if n == 1 { "" } else { "s" }));
+        s.push_str(&format!("error: {} has {n} problem{}", sources[0].label, if n == 1 { "" } else { "s" }));
         s
+    }
+
+    /// A scenario from its JSON text, resolving `"extends"`: the scenario
+    /// named there (a file relative to `dir`, or the bundled
+    /// `golfer6.swing.json`) with this one applied on top as a JSON merge
+    /// patch (RFC 7386: objects merge key by key, `null` removes a key, any
+    /// other value replaces). Returns the scenario and every text it came
+    /// from, the scenario's own first.
+    pub fn parse_extending(text: &str, label: &str, dir: &std::path::Path) -> Result<(Scenario, Vec<ScenarioSource>), ScenarioError> {
+        let format = |path: &str, message: String| ScenarioError::Format { path: path.to_string(), message };
+        let mut sources = vec![ScenarioSource { label: label.to_string(), text: text.to_string() }];
+        let mut patches: Vec<serde_json::Value> = Vec::new();
+        let mut current: serde_json::Value = serde_json::from_str(text).map_err(|e| format(label, e.to_string()))?;
+        loop {
+            let base = match current.as_object_mut().and_then(|o| o.remove("extends")) {
+                None => break,
+                Some(serde_json::Value::String(b)) => b,
+                Some(other) => return Err(format(&sources.last().expect("one").label, format!("`extends` names a scenario file, not {other}"))),
+            };
+            if sources.len() > 8 {
+                return Err(format(label, "`extends` chains more than 8 scenarios (a cycle?)".into()));
+            }
+            let path = dir.join(&base);
+            let (base_label, base_text) = if path.is_file() {
+                let t = std::fs::read_to_string(&path).map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })?;
+                (path.display().to_string(), t)
+            } else if base == "golfer6.swing.json" || base == "models/golfer6.swing.json" {
+                ("models/golfer6.swing.json".to_string(), models::GOLFER6_SWING.to_string())
+            } else {
+                return Err(format(
+                    &sources.last().expect("one").label,
+                    format!("`extends`: `{base}` is neither a file ({}) nor the bundled golfer6.swing.json", path.display()),
+                ));
+            };
+            patches.push(current);
+            current = serde_json::from_str(&base_text).map_err(|e| format(&base_label, e.to_string()))?;
+            sources.push(ScenarioSource { label: base_label, text: base_text });
+        }
+        for patch in patches.into_iter().rev() {
+            merge_patch(&mut current, patch);
+        }
+        let scenario = serde_json::from_value(current).map_err(|e| format(label, e.to_string()))?;
+        Ok((scenario, sources))
+    }
+}
+
+/// One text a scenario came from, for locating its problems.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenarioSource {
+    /// How messages name it (its path).
+    pub label: String,
+    /// Its JSON.
+    pub text: String,
+}
+
+/// RFC 7386 JSON Merge Patch: `patch` applied to `target`.
+fn merge_patch(target: &mut serde_json::Value, patch: serde_json::Value) {
+    match patch {
+        serde_json::Value::Object(p) => {
+            if !target.is_object() {
+                *target = serde_json::Value::Object(serde_json::Map::new());
+            }
+            let t = target.as_object_mut().expect("an object now");
+            for (k, v) in p {
+                if v.is_null() {
+                    t.remove(&k);
+                } else {
+                    merge_patch(t.entry(k).or_insert(serde_json::Value::Null), v);
+                }
+            }
+        }
+        other => *target = other,
     }
 }

@@ -10,7 +10,7 @@
 
 use crate::metrics::{SwingMetrics, measure};
 use crate::objective::{Evaluation, Objective};
-use crate::scenario::{Scenario, ScenarioError, ScenarioModels};
+use crate::scenario::{Scenario, ScenarioError, ScenarioModels, ScenarioSource};
 use gsim_load::{LoadError, LoadOptions, LoadedModel};
 use gsim_system::{ModelInfo, System};
 use serde_json::{Map, Value, json};
@@ -119,8 +119,8 @@ impl StudyError {
 /// A scenario and the models it names, opened once each.
 pub struct Study {
     scenario: Arc<Scenario>,
-    /// The scenario's JSON text (to locate its problems).
-    text: String,
+    /// The scenario's JSON text and those it extends (to locate its problems).
+    sources: Vec<ScenarioSource>,
     /// The scenario file; `None` for the bundled reference scenario.
     file: Option<PathBuf>,
     /// Where the scenario's relative paths start.
@@ -133,16 +133,17 @@ impl Study {
     /// The reference scenario bundled with gsim (`models/golfer6.swing.json`).
     pub fn reference(load: &LoadOptions) -> Result<Study, StudyError> {
         let scenario = Scenario::parse(models::GOLFER6_SWING, "models/golfer6.swing.json")?;
-        Study::new(scenario, models::GOLFER6_SWING.to_string(), None, PathBuf::from(models::MODELS_DIR), load)
+        let sources = vec![ScenarioSource { label: "models/golfer6.swing.json".into(), text: models::GOLFER6_SWING.into() }];
+        Study::new(scenario, sources, None, PathBuf::from(models::MODELS_DIR), load)
     }
 
     /// The scenario in `file`, checked against the models it names: every
     /// problem is a located error.
     pub fn open(file: &Path, load: &LoadOptions) -> Result<Study, StudyError> {
         let text = std::fs::read_to_string(file).map_err(|source| ScenarioError::Io { path: file.display().to_string(), source })?;
-        let scenario = Scenario::parse(&text, &file.display().to_string())?;
         let dir = file.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf);
-        Study::new(scenario, text, Some(file.to_path_buf()), dir, load)
+        let (scenario, sources) = Scenario::parse_extending(&text, &file.display().to_string(), &dir)?;
+        Study::new(scenario, sources, Some(file.to_path_buf()), dir, load)
     }
 
     /// The scenario in `file`, or the reference one.
@@ -153,8 +154,8 @@ impl Study {
         }
     }
 
-    fn new(scenario: Scenario, text: String, file: Option<PathBuf>, dir: PathBuf, load: &LoadOptions) -> Result<Study, StudyError> {
-        let study = Study { scenario: Arc::new(scenario), text, file, dir, load: load.clone(), models: Mutex::new(BTreeMap::new()) };
+    fn new(scenario: Scenario, sources: Vec<ScenarioSource>, file: Option<PathBuf>, dir: PathBuf, load: &LoadOptions) -> Result<Study, StudyError> {
+        let study = Study { scenario: Arc::new(scenario), sources, file, dir, load: load.clone(), models: Mutex::new(BTreeMap::new()) };
         study.validate()?;
         Ok(study)
     }
@@ -178,7 +179,7 @@ impl Study {
         if problems.is_empty() {
             Ok(())
         } else {
-            Err(ScenarioError::Invalid(Scenario::render_problems(&problems, &self.label(), &self.text)).into())
+            Err(ScenarioError::Invalid(Scenario::render_problems(&problems, &self.sources)).into())
         }
     }
 

@@ -115,6 +115,24 @@ pub(crate) fn any_entry_for(cache: &Path, source_hash: u64) -> bool {
         .unwrap_or(false)
 }
 
+/// Whether an entry exists for the model file `model` (by its canonical
+/// path, read from the manifests of entries with its stem) built from some
+/// other text: the file has changed since it was compiled.
+pub(crate) fn compiled_from_other_text(cache: &Path, model: &Path, source_hash: u64) -> bool {
+    let Ok(canonical) = std::fs::canonicalize(model) else { return false };
+    let prefix = format!("{}-", safe_stem(model));
+    let this = format!("-{source_hash:016x}-");
+    let Ok(dir) = std::fs::read_dir(cache.join("models")) else { return false };
+    dir.flatten().any(|e| {
+        let name = e.file_name().to_string_lossy().into_owned();
+        name.starts_with(&prefix)
+            && !name.contains(&this)
+            && std::fs::read_to_string(e.path().join("manifest"))
+                .map(|t| Manifest::parse(&t).get("model").is_ok_and(|m| Path::new(m) == canonical))
+                .unwrap_or(false)
+    })
+}
+
 /// `name = value` lines.
 struct Manifest(Vec<(String, String)>);
 

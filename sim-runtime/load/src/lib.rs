@@ -309,6 +309,13 @@ impl Prepared<'_> {
     fn find_cached(&self, options: &LoadOptions) -> Option<(CacheEntry, DylibSystem)> {
         let cache = cache_dir(options)?;
         if !cache::any_entry_for(&cache, self.source_hash) {
+            if options.progress && cache::compiled_from_other_text(&cache, self.path, self.source_hash) {
+                eprintln!(
+                    "note: {} has changed since it was compiled: running it interpreted (`gsim compile {}` compiles the new text)",
+                    self.path.display(),
+                    self.path.display()
+                );
+            }
             return None;
         }
         let rustc = compile::find_rustc(options.rustc.as_deref(), &cache).ok()?;
