@@ -502,6 +502,14 @@ fn rank_check(a: DMatrix<f64>, level: &'static str, names: &[String]) -> Result<
     Err(ConstraintError::Singular { level, rank, rows, rows_named: rows_named.join(", "), smallest, largest })
 }
 
+/// The worst violation of `system`'s constraints at its initial values
+/// (coordinates, speeds and constants as declared, t = 0), if any.
+pub fn initial_violation(system: &dyn System) -> Option<Violation> {
+    let info = system.info();
+    let y: Vec<f64> = info.initial_q.iter().chain(&info.initial_u).copied().collect();
+    ConstraintSet::new(system, &info.constant_defaults).violation(0.0, &y)
+}
+
 /// A consistent state found by [`assemble`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Assembly {

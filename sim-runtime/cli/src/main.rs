@@ -393,11 +393,7 @@ fn check(file: &std::path::Path) -> Result<(), Reported> {
         // The initial values are a model's first guess: say when they do not
         // close its loops, and what to run.
         let interp = codegen::Interpreter::new(&c.model).map_err(|e| Reported(format!("error: {}: {e}", file.display())))?;
-        let info = gsim_system::System::info(&interp);
-        let state = sim_runtime::state::State::initial(info);
-        let constants = &state.x[info.constants_offset()..info.inputs_offset()];
-        let mut set = sim_runtime::constraints::ConstraintSet::new(&interp, constants);
-        if let Some(v) = set.violation(0.0, state.y(info)) {
+        if let Some(v) = sim_runtime::constraints::initial_violation(&interp) {
             eprintln!(
                 "warning: the initial values violate {} by {:.3e} {} at the {} level: run `gsim assemble {}` for a consistent state (simulations refuse this one)",
                 v.row,

@@ -20,14 +20,14 @@
 //! optimised afresh with [`search`]'s policy and seed (minutes).
 
 use crate::metrics::SwingMetrics;
-use crate::objective::Objective;
 use crate::replay::{ClubReplay, GripLoads, ReplayRow};
 use crate::report::write_line_plot;
 use crate::search::{SearchConfig, search};
 use crate::study::{Setup, Simulated, Study, StudyError};
 use serde_json::{Map, Value};
 use sim_runtime::controls::control_names;
-use sim_runtime::drive::{Drive, DriveOptions, Method};
+use rayon::prelude::*;
+use sim_runtime::drive::{DriveOptions, Method};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -184,11 +184,19 @@ pub fn reproduce(study: &Study, config: &ReproduceConfig, log: &mut dyn FnMut(&s
                 let search_config = SearchConfig { checkpoint: None, resume: false, start: None, ..config.search.clone() };
                 search(&s, &search_config, None)?.controls
             };
-            let sim = s.simulate(&controls, Method::DEFAULT).map_err(|e| e.to_string());
-            pairings.push(Pairing { setup: s, controls, sim });
+            pairings.push((s, controls));
         }
     }
-    let swings = Swings(pairings);
+    // The recorded swings are independent: in parallel, kept in order.
+    let swings = Swings(
+        pairings
+            .into_par_iter()
+            .map(|(setup, controls)| {
+                let sim = setup.simulate(&controls, Method::DEFAULT).map_err(|e| e.to_string());
+                Pairing { setup, controls, sim }
+            })
+            .collect(),
+    );
 
     let mut report = String::new();
     writeln!(report, "# The thesis's chapter 3, reproduced\n").unwrap();
@@ -340,20 +348,24 @@ fn stiffness_sweep(report: &mut String, out: &Path, swings: &Swings) -> Result<(
         let set = s.scenario.club_parameter_set(info, REGULAR)?;
         let mut speed = Vec::new();
         let mut objective = Vec::new();
-        for pct in STIFFNESS_PERCENT {
-            let mut constants = s.constants.clone();
-            for &(k, v) in &set.values {
-                constants[k] = v * f64::from(pct) / 100.0;
-            }
-            let drive = Drive::new(s.system(), &s.scenario.rules(), constants)?;
-            let obj = Objective::new(drive, &s.scenario)?;
-            // A stiffness whose swing fails to integrate has no point on the curve.
-            if let Ok(e) = obj.evaluate(&p.controls, &DriveOptions::default()) {
-                let x = f64::from(pct);
-                speed.push((x, e.speed));
-                objective.push((x, e.objective));
-                writeln!(csv, "{g},{pct},{},{}", e.speed, e.objective).unwrap();
-            }
+        // Every stiffness is an independent swing: in parallel, collected in order.
+        let swings: Vec<Option<(u32, f64, f64)>> = STIFFNESS_PERCENT
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .map(|pct| -> Result<Option<(u32, f64, f64)>, StudyError> {
+                let mut scaled = s.clone();
+                for &(k, v) in &set.values {
+                    scaled.constants[k] = v * f64::from(pct) / 100.0;
+                }
+                // A stiffness whose swing fails to integrate has no point on the curve.
+                Ok(scaled.objective()?.evaluate(&p.controls, &DriveOptions::default()).ok().map(|e| (pct, e.speed, e.objective)))
+            })
+            .collect::<Result<_, _>>()?;
+        for (pct, v, o) in swings.into_iter().flatten() {
+            let x = f64::from(pct);
+            speed.push((x, v));
+            objective.push((x, o));
+            writeln!(csv, "{g},{pct},{v},{o}").unwrap();
         }
         let at = |pct: f64| speed.iter().find(|p| p.0 == pct).map_or("—".to_string(), |p| format!("{:.2}", p.1));
         let best = objective.iter().max_by(|a, b| a.1.total_cmp(&b.1)).map_or("—".to_string(), |p| format!("{}", p.0));
