@@ -93,7 +93,7 @@ pub enum ConstraintError {
         unit: String,
     },
     /// The constraints' Jacobian is rank deficient.
-    #[error("the {level} constraints are singular at this state: their Jacobian has rank {rank} of {rows} (smallest singular value {smallest:.1e} against {largest:.1e}); {rows_named} are redundant here, or the loop is at a singular pose (a straight arm)")]
+    #[error("the {level} constraints are singular at this state: their Jacobian{over} has rank {rank} of {rows} (smallest singular value {smallest:.1e} against {largest:.1e}); {}", cause(*.held, rows_named))]
     Singular {
         /// `position` or `velocity`.
         level: &'static str,
@@ -107,10 +107,30 @@ pub enum ConstraintError {
         smallest: f64,
         /// Largest singular value.
         largest: f64,
+        /// " over the free coordinates" when an assembly held some.
+        over: &'static str,
+        /// Whether an assembly held coordinates (then holding too many is
+        /// the likelier cause).
+        held: bool,
+    },
+    /// An assembly held every coordinate the position rows depend on.
+    #[error("every coordinate is held: none is left free to close {rows_named}")]
+    NothingFree {
+        /// The position rows, named.
+        rows_named: String,
     },
     /// A value that is not finite.
     #[error("the constraints are not finite at this state ({0})")]
     NonFinite(String),
+}
+
+/// The likely causes of a rank loss, the likeliest first.
+fn cause(held: bool, rows: &str) -> String {
+    if held {
+        format!("the coordinates held leave the loop unclosable (hold fewer), or {rows} are redundant, or the loop is at a singular pose (links aligned)")
+    } else {
+        format!("{rows} are redundant here, or the loop is at a singular pose (links aligned)")
+    }
 }
 
 /// A model's constraints at fixed constants: residuals, projection, assembly.
@@ -129,6 +149,11 @@ pub struct ConstraintSet<'a> {
     velocity_names: Vec<String>,
     velocity_units: Vec<String>,
     position_rows: Vec<usize>,
+    /// Workspace of the per-step projection (it must not allocate).
+    rows: Vec<f64>,
+    residual: Vec<f64>,
+    gram: Vec<f64>,
+    weights: Vec<f64>,
 }
 
 impl<'a> ConstraintSet<'a> {
@@ -172,6 +197,7 @@ impl<'a> ConstraintSet<'a> {
                 velocity_units.push(c.unit.clone());
             }
         }
+        let most_rows = layout.n_velocity + info.locks.len();
         ConstraintSet {
             system,
             info,
@@ -183,6 +209,10 @@ impl<'a> ConstraintSet<'a> {
             velocity_names,
             velocity_units,
             position_rows,
+            rows: vec![0.0; most_rows * nq.max(nu)],
+            residual: vec![0.0; most_rows],
+            gram: vec![0.0; most_rows * most_rows],
+            weights: vec![0.0; most_rows],
         }
     }
 
@@ -267,20 +297,118 @@ impl<'a> ConstraintSet<'a> {
     /// free, the locks `held` kept); returns whether it moved. Newton stops at
     /// [`PROJECTION_TOLERANCE`] or after a few steps; the velocity rows are
     /// solved exactly.
+    ///
+    /// Each correction is `-Aᵀ (A Aᵀ)⁻¹ r`, through a Cholesky factorisation
+    /// of the small Gram matrix in preallocated buffers (this runs after
+    /// every accepted step); where that matrix is singular (a redundant or a
+    /// singular loop), the SVD's least-squares step instead.
     pub fn project(&mut self, t: f64, y: &mut [f64], held: &[usize]) -> Result<Projection, ConstraintError> {
         if self.is_empty() {
             return Ok(Projection::default());
         }
-        let nq = self.info.coordinates.len();
-        let free_q = vec![true; nq];
-        let free_u = vec![true; self.info.speeds.len()];
-        let before = y.to_vec();
-        self.solve_positions(t, y, &free_q, PROJECTION_ITERATIONS, false)?;
-        // `solve_velocities` evaluates the constraints at the final positions.
-        self.solve_velocities(t, y, &free_u, held)?;
         let l = self.layout;
-        let position_residual = self.values[l.position..l.position + l.n_position].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        Ok(Projection { moved: y != before.as_slice(), position_residual })
+        let (nq, nu) = (self.info.coordinates.len(), self.info.speeds.len());
+        let largest = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let mut moved = false;
+        self.evaluate(t, y);
+        for _ in 0..PROJECTION_ITERATIONS {
+            let np = l.n_position;
+            if np == 0 || largest(&self.values[l.position..l.position + np]) <= PROJECTION_TOLERANCE {
+                break;
+            }
+            if !largest(&self.values[l.position..l.position + np]).is_finite() {
+                return Err(ConstraintError::NonFinite("position residual".into()));
+            }
+            self.rows[..np * nq].copy_from_slice(&self.values[l.jacobian..l.jacobian + np * nq]);
+            self.residual[..np].copy_from_slice(&self.values[l.position..l.position + np]);
+            if !self.correct(np, nq, &mut y[..nq]) {
+                let all = vec![true; nq];
+                self.solve_positions(t, y, &all, 1, false)?;
+            }
+            moved = true;
+            self.evaluate(t, y);
+        }
+        let position_residual = largest(&self.values[l.position..l.position + l.n_position]);
+        // The velocity rows and the held locks, at the final positions.
+        let rows = l.n_velocity + held.len();
+        for i in 0..l.n_velocity {
+            self.rows[i * nu..(i + 1) * nu].copy_from_slice(&self.values[l.velocity_matrix + i * nu..l.velocity_matrix + (i + 1) * nu]);
+            self.residual[i] = self.velocity_residual(i, &y[nq..]);
+        }
+        for (k, &lock) in held.iter().enumerate() {
+            let (d, c, c0) = &self.lock_rows[lock];
+            let i = l.n_velocity + k;
+            let row = &mut self.rows[i * nu..(i + 1) * nu];
+            for (r, c) in row.iter_mut().zip(c) {
+                *r = -c;
+            }
+            row[*d] += 1.0;
+            self.residual[i] = y[nq + d] - c.iter().zip(&y[nq..]).map(|(c, u)| c * u).sum::<f64>() - c0;
+        }
+        if largest(&self.residual[..rows]) > 0.0 {
+            if !self.correct(rows, nu, &mut y[nq..]) {
+                let all = vec![true; nu];
+                self.solve_velocities(t, y, &all, held)?;
+            }
+            moved = true;
+        }
+        if y.iter().any(|v| !v.is_finite()) {
+            return Err(ConstraintError::NonFinite("projected state".into()));
+        }
+        Ok(Projection { moved, position_residual })
+    }
+
+    /// `x -= Aᵀ (A Aᵀ)⁻¹ r` with `A` (`m × n`, row-major) in `self.rows` and
+    /// `r` in `self.residual`: the smallest `δx` with `A δx = -r`. False (and
+    /// `x` unchanged) when `A Aᵀ` is not numerically positive definite.
+    fn correct(&mut self, m: usize, n: usize, x: &mut [f64]) -> bool {
+        let (a, g, w) = (&self.rows[..m * n], &mut self.gram[..m * m], &mut self.weights[..m]);
+        for i in 0..m {
+            for j in 0..=i {
+                let s: f64 = a[i * n..(i + 1) * n].iter().zip(&a[j * n..(j + 1) * n]).map(|(p, q)| p * q).sum();
+                g[i * m + j] = s;
+            }
+        }
+        let scale = (0..m).map(|i| g[i * m + i]).fold(0.0f64, f64::max);
+        // Cholesky, lower triangle in place.
+        for j in 0..m {
+            let mut d = g[j * m + j];
+            for k in 0..j {
+                d -= g[j * m + k] * g[j * m + k];
+            }
+            if !(d > RANK_TOLERANCE * RANK_TOLERANCE * scale) {
+                return false;
+            }
+            let d = d.sqrt();
+            g[j * m + j] = d;
+            for i in j + 1..m {
+                let mut s = g[i * m + j];
+                for k in 0..j {
+                    s -= g[i * m + k] * g[j * m + k];
+                }
+                g[i * m + j] = s / d;
+            }
+        }
+        // G w = r: forward, then back substitution.
+        for i in 0..m {
+            let mut s = self.residual[i];
+            for k in 0..i {
+                s -= g[i * m + k] * w[k];
+            }
+            w[i] = s / g[i * m + i];
+        }
+        for i in (0..m).rev() {
+            let mut s = w[i];
+            for k in i + 1..m {
+                s -= g[k * m + i] * w[k];
+            }
+            w[i] = s / g[i * m + i];
+        }
+        for (c, xc) in x.iter_mut().enumerate().take(n) {
+            let d: f64 = (0..m).map(|i| a[i * n + c] * w[i]).sum();
+            *xc -= d;
+        }
+        true
     }
 
     /// A consistent state near the guess `y`: the position constraints
@@ -431,7 +559,7 @@ impl<'a> ConstraintSet<'a> {
         let (a, _) = self.velocity_system(&y[nq..], held);
         let mut names: Vec<String> = self.velocity_names.clone();
         names.extend(held.iter().map(|&k| format!("lock `{}`", self.info.locks[k].name)));
-        rank_check(a, "velocity", &names)
+        rank_check(a, "velocity", &names, false)
     }
 
     /// Fails when the position Jacobian over the free coordinates is rank
@@ -447,7 +575,8 @@ impl<'a> ConstraintSet<'a> {
         let cols: Vec<usize> = (0..nq).filter(|&j| free_q[j]).collect();
         let j = DMatrix::from_fn(l.n_position, cols.len(), |i, c| self.values[l.jacobian + i * nq + cols[c]]);
         let names: Vec<String> = (0..l.n_position).map(|i| self.position_row_name(i).to_string()).collect();
-        rank_check(j, "position", &names)
+        let held = free_q.iter().any(|f| !f);
+        rank_check(j, "position", &names, held)
     }
 }
 
@@ -464,13 +593,18 @@ fn min_norm_solve(a: DMatrix<f64>, b: DVector<f64>) -> DVector<f64> {
 }
 
 /// An error when `a` (rows named by `names`) has dependent rows.
-fn rank_check(a: DMatrix<f64>, level: &'static str, names: &[String]) -> Result<(), ConstraintError> {
+fn rank_check(a: DMatrix<f64>, level: &'static str, names: &[String], held: bool) -> Result<(), ConstraintError> {
     let rows = a.nrows();
     if rows == 0 {
         return Ok(());
     }
     if a.iter().any(|v| !v.is_finite()) {
         return Err(ConstraintError::NonFinite(format!("{level} Jacobian")));
+    }
+    let over = if held { " over the free coordinates" } else { "" };
+    if a.ncols() == 0 {
+        // Everything held: no column to close the loop with.
+        return Err(ConstraintError::NothingFree { rows_named: names.join(", ") });
     }
     // The rows' dependence shows in the SVD of the transpose: its right
     // singular vectors of small singular values combine rows.
@@ -499,7 +633,7 @@ fn rank_check(a: DMatrix<f64>, level: &'static str, names: &[String]) -> Result<
         involved.iter_mut().for_each(|x| *x = true);
     }
     let rows_named: Vec<&str> = names.iter().zip(&involved).filter(|(_, i)| **i).map(|(n, _)| n.as_str()).collect();
-    Err(ConstraintError::Singular { level, rank, rows, rows_named: rows_named.join(", "), smallest, largest })
+    Err(ConstraintError::Singular { level, rank, rows, rows_named: rows_named.join(", "), smallest, largest, over, held })
 }
 
 /// The worst violation of `system`'s constraints at its initial values

@@ -411,9 +411,12 @@ impl<'a> Drive<'a> {
     /// The input vector `[t, q, u, constants, inputs]` with the muscle torques
     /// of `windows` applied at `(t, y)`.
     pub fn inputs_at(&self, windows: &[Window], t: f64, y: &[f64]) -> Vec<f64> {
-        let mut d = Dynamics::new(self, windows, 0);
-        d.load(t, y);
-        d.x
+        self.inputs(windows).at(t, y)
+    }
+
+    /// [`Drive::inputs_at`] for many states, with one workspace.
+    pub fn inputs<'s>(&'s self, windows: &'s [Window]) -> Inputs<'s, 'a> {
+        Inputs(Dynamics::new(self, windows, 0))
     }
 
     /// Simulates one run with the given controls.
@@ -423,7 +426,7 @@ impl<'a> Drive<'a> {
         let n = info.coordinates.len() + info.speeds.len();
         let mut y = self.initial.clone();
         let mut held: Vec<bool> = (0..info.locks.len()).map(|l| info.variants[info.initial_variant].locks.contains(&l)).collect();
-        let mut dyns = Dynamics::new(self, &windows, info.initial_variant);
+        let mut dyns = Dynamics::new(self, &windows, info.initial_variant).projecting();
         // Dependent speeds take their lock values.
         dyns.set_dependent_speeds(0.0, &mut y, &held);
         dyns.check_start(&y, &held)?;
@@ -719,6 +722,17 @@ pub(crate) fn integration_error(info: &ModelInfo, e: IntegrationError) -> DriveE
     DriveError::Integration { t, message }
 }
 
+/// The input vectors of a driven model at many states ([`Drive::inputs`]).
+pub struct Inputs<'s, 'a>(Dynamics<'s, 'a>);
+
+impl Inputs<'_, '_> {
+    /// `[t, q, u, constants, inputs]` with the muscle torques applied at `(t, y)`.
+    pub fn at(&mut self, t: f64, y: &[f64]) -> Vec<f64> {
+        self.0.load(t, y);
+        self.0.x.clone()
+    }
+}
+
 /// Time tolerance of every event location (s).
 pub const EVENT_TOLERANCE: f64 = 1e-10;
 
@@ -756,13 +770,16 @@ struct Dynamics<'s, 'a> {
     /// the segment's own one-sided limit. `None` outside an integration
     /// (recorded rows): on or off as at `t` itself.
     segment_start: Option<f64>,
-    /// The model's closed loops, projected after every accepted step.
-    constraints: ConstraintSet<'a>,
+    /// The model's closed loops, projected after every accepted step of a
+    /// run; `None` for a model without constraints, or outside a run.
+    constraints: Option<ConstraintSet<'a>>,
     /// Largest position residual after projection so far.
     residual_max: f64,
 }
 
 impl<'s, 'a> Dynamics<'s, 'a> {
+    /// The equations of `variant` without the constraint projection (see
+    /// [`Dynamics::projecting`]).
     fn new(drive: &'s Drive<'a>, windows: &'s [Window], variant: usize) -> Self {
         let info = drive.info;
         let mut x = vec![0.0; info.n_inputs()];
@@ -782,9 +799,17 @@ impl<'s, 'a> Dynamics<'s, 'a> {
             last_rhs: None,
             last_y: vec![0.0; info.coordinates.len() + info.speeds.len()],
             segment_start: None,
-            constraints: ConstraintSet::new(drive.system, &drive.constants),
+            constraints: None,
             residual_max: 0.0,
         }
+    }
+
+    /// With the model's constraints projected after every step (a run).
+    fn projecting(mut self) -> Self {
+        if !self.drive.info.constraints.is_empty() {
+            self.constraints = Some(ConstraintSet::new(self.drive.system, &self.drive.constants));
+        }
+        self
     }
 
     /// Integration resumes at `t`: muscles take their state just after it.
@@ -861,15 +886,13 @@ impl<'s, 'a> Dynamics<'s, 'a> {
 impl Dynamics<'_, '_> {
     /// Refuses a start off the constraints (or where they are singular).
     fn check_start(&mut self, y: &[f64], held: &[bool]) -> Result<(), DriveError> {
-        if self.constraints.is_empty() {
-            return Ok(());
-        }
-        if let Some(v) = self.constraints.violation(0.0, y) {
+        let Some(constraints) = self.constraints.as_mut() else { return Ok(()) };
+        if let Some(v) = constraints.violation(0.0, y) {
             return Err(DriveError::Inconsistent { row: v.row, level: v.level, residual: v.residual, unit: v.unit, tolerance: CONSISTENCY_TOLERANCE });
         }
-        let r = self.constraints.residuals(0.0, y);
+        let r = constraints.residuals(0.0, y);
         let locks: Vec<usize> = (0..held.len()).filter(|&l| held[l]).collect();
-        self.constraints.check_rank(0.0, y, &locks)?;
+        constraints.check_rank(0.0, y, &locks)?;
         self.residual_max = r.position;
         Ok(())
     }
@@ -888,12 +911,13 @@ impl OdeSystem for Dynamics<'_, '_> {
     }
 
     fn projects(&self) -> bool {
-        !self.constraints.is_empty()
+        self.constraints.is_some()
     }
 
     fn project(&mut self, t: f64, y: &mut [f64]) -> Result<bool, RhsError> {
+        let Some(constraints) = self.constraints.as_mut() else { return Ok(false) };
         let locks = &self.drive.info.variants[self.variant].locks;
-        let p = self.constraints.project(t, y, locks).map_err(|e| RhsError::new(e.to_string()))?;
+        let p = constraints.project(t, y, locks).map_err(|e| RhsError::new(e.to_string()))?;
         self.residual_max = self.residual_max.max(p.position_residual);
         Ok(p.moved)
     }

@@ -35,13 +35,14 @@ pub fn rows(drive: &Drive<'_>, windows: &[Window], result: &DriveResult) -> Vec<
             samples.push(Sample { t: stop.t, y: stop.y.clone(), variant: stop.variant });
         }
     }
-    evaluate(drive.system(), &samples, |t, y| drive.inputs_at(windows, t, y))
+    let mut inputs = drive.inputs(windows);
+    evaluate(drive.system(), &samples, |t, y| inputs.at(t, y))
 }
 
 /// Evaluates recorded steps: `inputs_at(t, y)` gives the input vector
 /// `[t, q, u, constants, inputs]` there (the muscles applied, or constant
 /// inputs); held inputs take their holding torques.
-pub fn evaluate(sys: &dyn System, samples: &[Sample], inputs_at: impl Fn(f64, &[f64]) -> Vec<f64>) -> Vec<Row> {
+pub fn evaluate(sys: &dyn System, samples: &[Sample], mut inputs_at: impl FnMut(f64, &[f64]) -> Vec<f64>) -> Vec<Row> {
     let info = sys.info();
     let mut scratch = Scratch::for_system(sys);
     let n = info.coordinates.len() + info.speeds.len();
