@@ -117,7 +117,7 @@ impl Arena {
     }
 
     /// `f'(a)`, given `fa = f(a)`.
-    fn f1_derivative(&mut self, f: F1, a: ExprId, fa: ExprId) -> ExprId {
+    pub(crate) fn f1_derivative(&mut self, f: F1, a: ExprId, fa: ExprId) -> ExprId {
         match f {
             F1::Sin => self.cos(a),
             F1::Cos => {

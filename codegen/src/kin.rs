@@ -829,10 +829,114 @@ impl<'m> Kin<'m> {
         })
     }
 
+    /// The time derivative of a scalar model expression with every vector in
+    /// it differentiated kinematically ([`Kin::kinematic_rate`]): positions
+    /// as point velocities, so the rate sees the auxiliary speeds of the
+    /// points it involves. The derivative through the kinematic equations
+    /// (`TimeDerivative::dt` of the lowered expression) cannot: auxiliary
+    /// speeds are in no coordinate's rate. Parts without vectors, and dyadic
+    /// components, are differentiated through the kinematic equations.
+    pub fn kinematic_rate_scalar(&mut self, e: &Expr) -> Result<ExprId, DeriveError> {
+        Ok(match e {
+            Expr::Scalar(s) => {
+                let m = self.m;
+                self.kinematic_rate_scalar(&m.scalars[s.index()].expr)?
+            }
+            Expr::Neg(x) => {
+                let d = self.kinematic_rate_scalar(x)?;
+                self.ar.neg(d)
+            }
+            Expr::Add(a, b) | Expr::Sub(a, b) => {
+                let (da, db) = (self.kinematic_rate_scalar(a)?, self.kinematic_rate_scalar(b)?);
+                if matches!(e, Expr::Add(..)) { self.ar.add(da, db) } else { self.ar.sub(da, db) }
+            }
+            Expr::Mul(a, b) => {
+                let (x, y) = (self.scalar(a)?, self.scalar(b)?);
+                let (dx, dy) = (self.kinematic_rate_scalar(a)?, self.kinematic_rate_scalar(b)?);
+                let (p, q) = (self.ar.mul(dx, y), self.ar.mul(x, dy));
+                self.ar.add(p, q)
+            }
+            Expr::Div(a, b) => {
+                // (x/y)' = (x' - (x/y) y') / y
+                let (x, y) = (self.scalar(a)?, self.scalar(b)?);
+                let (dx, dy) = (self.kinematic_rate_scalar(a)?, self.kinematic_rate_scalar(b)?);
+                let q = self.ar.div(x, y);
+                let qdy = self.ar.mul(q, dy);
+                let num = self.ar.sub(dx, qdy);
+                self.ar.div(num, y)
+            }
+            Expr::Pow(a, b) => {
+                let (x, y) = (self.scalar(a)?, self.scalar(b)?);
+                let (dx, dy) = (self.kinematic_rate_scalar(a)?, self.kinematic_rate_scalar(b)?);
+                // (x^y)' = y x^(y-1) x' + x^y ln(x) y'
+                let one = self.ar.one();
+                let ym1 = self.ar.sub(y, one);
+                let xp = self.ar.pow(x, ym1);
+                let t = self.ar.mul(y, xp);
+                let first = self.ar.mul(t, dx);
+                if self.ar.is_zero(dy) {
+                    first
+                } else {
+                    let xy = self.ar.pow(x, y);
+                    let ln = self.ar.f1(F1::Log, x);
+                    let s = self.ar.mul(xy, ln);
+                    let second = self.ar.mul(s, dy);
+                    self.ar.add(first, second)
+                }
+            }
+            Expr::Call(Func::Atan2, xs) => {
+                let (y, x) = (self.scalar(&xs[0])?, self.scalar(&xs[1])?);
+                let (dy, dx) = (self.kinematic_rate_scalar(&xs[0])?, self.kinematic_rate_scalar(&xs[1])?);
+                let (a, b) = (self.ar.mul(x, dy), self.ar.mul(y, dx));
+                let num = self.ar.sub(a, b);
+                let (x2, y2) = (self.ar.powi(x, 2), self.ar.powi(y, 2));
+                let den = self.ar.add(x2, y2);
+                self.ar.div(num, den)
+            }
+            Expr::Call(_, xs) if xs.len() == 1 => {
+                let fx = self.scalar(e)?;
+                let x = self.scalar(&xs[0])?;
+                let dx = self.kinematic_rate_scalar(&xs[0])?;
+                let f = match &self.ar.node(fx) {
+                    crate::expr::Node::F1(f, _) => Some(*f),
+                    _ => None,
+                };
+                match f {
+                    Some(f) => {
+                        let outer = self.ar.f1_derivative(f, x, fx);
+                        self.ar.mul(outer, dx)
+                    }
+                    // Folded to a number or a simpler form: differentiate that.
+                    None => self.td.dt(&mut self.ar, fx),
+                }
+            }
+            Expr::Dot(a, b) => {
+                let (u, v) = (self.vector(a)?, self.vector(b)?);
+                let (du, dv) = (self.kinematic_rate(a)?, self.kinematic_rate(b)?);
+                let p = self.frames.dot(&mut self.ar, &du, &v);
+                let q = self.frames.dot(&mut self.ar, &u, &dv);
+                self.ar.add(p, q)
+            }
+            Expr::Mag(a) => {
+                // |u|' = u·u' / |u|
+                let u = self.vector(a)?;
+                let du = self.kinematic_rate(a)?;
+                let d = self.frames.dot(&mut self.ar, &u, &du);
+                let n = self.scalar(e)?;
+                self.ar.div(d, n)
+            }
+            other => {
+                let x = self.scalar(other)?;
+                self.td.dt(&mut self.ar, x)
+            }
+        })
+    }
+
     /// The generalized force of a joint limit on its coordinate, its spring
     /// energy and the power of its damping (actual motion): beyond a bound
     /// `b` by `δ = max(0, ±(q - b))`, force `∓k δ - c q' [δ > 0]`, energy
-    /// `k δ²/2`, power `-c q'² [δ > 0]`. The kinks (`max`, the step) are
+    /// `k δ²/2`, power `-c q'² [δ > 0]` (on the bound, `δ = 0`, the damper acts
+    /// only when `q'` moves into the stop). The kinks (`max`, the step) are
     /// written with `abs` and `sign`, so the runtime restarts its integration
     /// where `q` crosses a bound (the bounds are in the auxiliary values).
     pub fn limit_terms(&mut self, l: &Limit) -> Result<(ExprId, ExprId, ExprId), DeriveError> {
@@ -854,10 +958,20 @@ impl<'m> Kin<'m> {
             let ad = self.ar.f1(F1::Abs, d);
             let sum = self.ar.add(d, ad);
             let pen = self.ar.scale(0.5, sum);
+            // Engaged beyond the bound, and on it only when moving into the
+            // stop: the runtime restarts exactly on a bound, and a damper half
+            // on there (the `(1 + sign δ)/2` midpoint) would dissipate during
+            // the first stage of a step that leaves the stop.
             let sg = self.ar.f1(F1::Sign, d);
+            let beyond = self.positive_part_indicator(sg);
+            let asg = self.ar.f1(F1::Abs, sg);
             let one = self.ar.one();
-            let on = self.ar.add(one, sg);
-            let engaged = self.ar.scale(0.5, on);
+            let on_bound = self.ar.sub(one, asg);
+            let rate = self.ar.scale(side, qd);
+            let sv = self.ar.f1(F1::Sign, rate);
+            let entering = self.positive_part_indicator(sv);
+            let entering_on_bound = self.ar.mul(on_bound, entering);
+            let engaged = self.ar.add(beyond, entering_on_bound);
             let kp = self.ar.mul(k, pen);
             force.push(self.ar.scale(-side, kp));
             let p2 = self.ar.powi(pen, 2);
@@ -872,6 +986,13 @@ impl<'m> Kin<'m> {
             }
         }
         Ok((self.ar.sum(force), self.ar.sum(energy), self.ar.sum(power)))
+    }
+
+    /// `1` where `sign(x) > 0`, else `0` (also at `x = 0`), from `sign(x)`.
+    fn positive_part_indicator(&mut self, sign: ExprId) -> ExprId {
+        let a = self.ar.f1(F1::Abs, sign);
+        let s = self.ar.add(sign, a);
+        self.ar.scale(0.5, s)
     }
 
     /// Gravitational potential (relative to the origin) plus spring energy.

@@ -55,15 +55,16 @@ pub fn variant_programs(k: &mut Kin<'_>, free: &FreeEquations, outputs: &[ExprId
 /// of the auxiliary speeds, and so the reactions they expose. A vector
 /// constraint is differentiated kinematically ([`Kin::kinematic_rate`]), so
 /// a point joined by it that moves with an auxiliary speed (the club's grip
-/// point, with the grip's slip speeds) sees its force; a scalar
-/// configuration constraint, a function of the coordinates only, has none.
+/// point, with the grip's slip speeds) sees its force; so is a scalar one
+/// ([`Kin::kinematic_rate_scalar`]), through the vectors it is written with
+/// (`dot(P_GROUNDPIN_C>, N1>)` moves with C's auxiliary speeds).
 fn constraint_aux_rows(k: &mut Kin<'_>, free: &FreeEquations) -> Result<Vec<Vec<ExprId>>, DeriveError> {
     let m = k.m;
     let mut rows = Vec::new();
     for c in &m.constraints {
         for (ri, r) in c.residuals.iter().enumerate() {
             let rate = match (&c.vector, c.kind) {
-                (_, ConstraintKind::Motion) => Some(k.scalar(r)?),
+                (_, ConstraintKind::Motion) => k.scalar(r)?,
                 (Some((diff, frame)), ConstraintKind::Configuration) => {
                     // d/dt (d · fₖ) = ḋ · fₖ + d · (ω_F × fₖ).
                     let d = k.vector(diff)?;
@@ -73,21 +74,15 @@ fn constraint_aux_rows(k: &mut Kin<'_>, free: &FreeEquations) -> Result<Vec<Vec<
                     let df = k.kinematic_rate(&basis)?;
                     let a = k.frames.dot(&mut k.ar, &dd, &f);
                     let b = k.frames.dot(&mut k.ar, &d, &df);
-                    Some(k.ar.add(a, b))
+                    k.ar.add(a, b)
                 }
-                (None, ConstraintKind::Configuration) => None,
+                (None, ConstraintKind::Configuration) => k.kinematic_rate_scalar(r)?,
             };
-            let row = match rate {
-                Some(rate) => {
-                    let mut row = Vec::with_capacity(free.aux.len());
-                    for &a in &free.aux {
-                        let d = k.ar.diff(rate, Sym::Speed(a));
-                        row.push(k.motion(d));
-                    }
-                    row
-                }
-                None => vec![k.ar.zero(); free.aux.len()],
-            };
+            let mut row = Vec::with_capacity(free.aux.len());
+            for &a in &free.aux {
+                let d = k.ar.diff(rate, Sym::Speed(a));
+                row.push(k.motion(d));
+            }
             rows.push(row);
         }
     }

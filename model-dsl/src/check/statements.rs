@@ -711,8 +711,12 @@ impl Checker<'_> {
         let force = Dims::TORQUE.div(q_dims);
         let lower = get("lower").map(|a| self.constant_scalar(&a.value, q_dims, "`lower`"));
         let upper = get("upper").map(|a| self.constant_scalar(&a.value, q_dims, "`upper`"));
-        let stiffness = self.constant_scalar(&stiffness_arg.value, force.div(q_dims), "`stiffness`");
-        let damping = get("damping").map(|a| self.constant_scalar(&a.value, force.div(q_dims).mul(Dims::TIME), "`damping`"));
+        // Radians are dimensionless, so an angle's stiffness checks as a
+        // torque; say so, or `must be in N*m` reads as a mistake.
+        let angular = q_dims.is_none();
+        let (k_what, c_what) = if angular { ("`stiffness` (N*m/rad, a torque per radian)", "`damping` (N*m*s/rad)") } else { ("`stiffness`", "`damping`") };
+        let stiffness = self.constant_scalar(&stiffness_arg.value, force.div(q_dims), k_what);
+        let damping = get("damping").map(|a| self.constant_scalar(&a.value, force.div(q_dims).mul(Dims::TIME), c_what));
         let (Some(stiffness), Some(lower), Some(upper), Some(damping)) = (
             stiffness,
             lower.map_or(Some(None), |x| x.map(Some)),

@@ -205,6 +205,15 @@ fn a_trail_arm_goes_from_an_empty_folder_to_an_optimised_swing() {
     assert!(report.contains("Model `golfer-trailarm` (compiled (cached))"), "{report}");
     assert!(report.contains("## Table 3.1.2.1") && report.contains("## §3.1.3"), "{report}");
     assert!(report.contains("Not applicable to this model: the scenario has no `rigid` club."), "{report}");
+    // The sweep swings (from the scenario's assembled initial state) succeed.
+    let sweep = std::fs::read_to_string(p.path("report/stiffness_sweep.csv")).unwrap();
+    let rows: Vec<&str> = sweep.lines().skip(1).collect();
+    assert!(rows.len() >= 3 * 3, "a point per golfer at 50, 100 and 150 % at least: {sweep}");
+    for row in &rows {
+        let speed: f64 = row.split(',').nth(2).unwrap().parse().unwrap();
+        assert!(speed.is_finite() && speed > 10.0, "{row}");
+    }
+    assert!(report.contains("Reaching the ball (ours)") && report.contains("has constraints; the pose search"), "{report}");
 
     // 10. An edit after compiling: the new text runs interpreted, and says so.
     let mut text = std::fs::read_to_string(p.path("golfer-trailarm.gmodel")).unwrap();

@@ -301,7 +301,11 @@ fn table_3_1_2_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(),
     write(out, "table_3_1_2_1.csv", &csv)
 }
 
+/// Largest minus smallest; NaN when any value is (a swing that failed).
 fn spread(v: &[f64]) -> f64 {
+    if v.iter().any(|x| x.is_nan()) {
+        return f64::NAN;
+    }
     v.iter().copied().fold(f64::NEG_INFINITY, f64::max) - v.iter().copied().fold(f64::INFINITY, f64::min)
 }
 
@@ -623,6 +627,10 @@ struct Reach<'a> {
 impl<'a> Reach<'a> {
     fn new(s: &'a Setup) -> Result<Reach<'a>, StudyError> {
         let info = s.info();
+        if !info.constraints.is_empty() {
+            // Free angles on a grid would break the loop the model closes.
+            return Err(err(format!("model `{}` has constraints; the pose search varies four angles freely and would open them", info.name)));
+        }
         let mut pose = [0; 4];
         for (i, name) in POSE.iter().enumerate() {
             pose[i] = info.coordinates.iter().position(|c| c == name).ok_or_else(|| err(format!("model `{}` has no coordinate `{name}`", info.name)))?;
