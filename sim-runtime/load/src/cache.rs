@@ -11,6 +11,7 @@
 //!     gsim_model_<build id>.so         the library (named per build)
 //! system/<key>/                        gsim_system built as an rlib
 //!     manifest, libgsim_system.rlib, gsim_system.rs
+//! keys/<memo>                          a model's key, remembered (below)
 //! tmp/                                 builds in progress
 //! ```
 //!
@@ -80,6 +81,50 @@ pub(crate) fn model_key(generated: &str, rustc: &Rustc) -> String {
         .part(b"--crate-type cdylib --crate-name gsim_model")
         .part(generated.as_bytes())
         .hex()
+}
+
+/// Where the key of a model is remembered: a memo of [`model_key`] by what
+/// it is a function of, without generating the code. The generated text is
+/// a function of this program (its codegen) and the model's texts
+/// (`source_hash`); the rest of the key, of this program and `rustc`. So the
+/// memo's name hashes the running executable's identity (path, size,
+/// modification time: any rebuild is a new identity), the source hash and
+/// `rustc -vV`. `None` when the executable cannot be identified.
+pub(crate) fn key_memo(cache: &Path, source_hash: u64, rustc: &Rustc) -> Option<PathBuf> {
+    let exe = std::env::current_exe().ok()?;
+    let meta = std::fs::metadata(&exe).ok()?;
+    let modified = meta.modified().ok()?.duration_since(SystemTime::UNIX_EPOCH).ok()?;
+    let name = Hasher128::new()
+        .part(b"gsim-load key memo")
+        .part(&FORMAT.to_le_bytes())
+        .part(exe.to_string_lossy().as_bytes())
+        .part(&meta.len().to_le_bytes())
+        .part(&modified.as_nanos().to_le_bytes())
+        .part(&source_hash.to_le_bytes())
+        .part(rustc.version.as_bytes())
+        .hex();
+    Some(cache.join("keys").join(name))
+}
+
+/// The key remembered at `memo`, if any (a 32-digit hex string).
+pub(crate) fn read_key_memo(memo: &Path) -> Option<String> {
+    let key = std::fs::read_to_string(memo).ok()?;
+    let key = key.trim();
+    (key.len() == 32 && key.bytes().all(|b| b.is_ascii_hexdigit())).then(|| key.to_string())
+}
+
+/// Remembers `key` at `memo`, best effort: written aside and renamed, so a
+/// reader sees a whole key or none; a failure only costs the next lookup
+/// its code generation.
+pub(crate) fn write_key_memo(memo: &Path, key: &str) {
+    let Some(dir) = memo.parent() else { return };
+    if std::fs::create_dir_all(dir).is_err() {
+        return;
+    }
+    let tmp = dir.join(format!(".{}.{}", memo.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned()), build_id()));
+    if std::fs::write(&tmp, key).is_ok() && std::fs::rename(&tmp, memo).is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
 }
 
 /// The key of the `gsim_system` rlib.

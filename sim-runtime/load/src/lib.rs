@@ -44,7 +44,10 @@
 //! about 0.2 s (derive 20 ms, emission 175 ms, its text 25 ms), so `Auto`
 //! first looks for any entry built from the same model text (a folder name
 //! with its source hash) and goes straight to the interpreter when there is
-//! none; `rustc -vV` runs once per process.
+//! none; `rustc -vV` runs once per process. A computed key is remembered in
+//! `keys/`, by the running executable's identity, the source hash and
+//! `rustc -vV` (what the key is a function of), so opening a compiled model
+//! again skips the code generation; a build always computes its key afresh.
 //!
 //! # Building
 //!
@@ -304,6 +307,21 @@ impl Prepared<'_> {
         DylibSystem::load(entry, self.equations.info.clone())
     }
 
+    /// The model's cache key: remembered ([`cache::key_memo`]), else
+    /// computed from the generated code (0.2 s for golfer6) and remembered.
+    /// The flag says whether it was remembered.
+    fn key(&self, cache: &Path, rustc: &compile::Rustc) -> Result<(String, bool), LoadError> {
+        let memo = cache::key_memo(cache, self.source_hash, rustc);
+        if let Some(key) = memo.as_deref().and_then(cache::read_key_memo) {
+            return Ok((key, true));
+        }
+        let key = cache::model_key(&self.emit()?.text, rustc);
+        if let Some(memo) = &memo {
+            cache::write_key_memo(memo, &key);
+        }
+        Ok((key, false))
+    }
+
     /// A usable cached entry for the current key, without compiling; `None`
     /// when there is none (or no cache, or no compiler to compute the key).
     fn find_cached(&self, options: &LoadOptions) -> Option<(CacheEntry, DylibSystem)> {
@@ -319,9 +337,23 @@ impl Prepared<'_> {
             return None;
         }
         let rustc = compile::find_rustc(options.rustc.as_deref(), &cache).ok()?;
-        let key = cache::model_key(&self.emit().ok()?.text, &rustc);
-        let dir = cache::entry_dir(&cache, self.path, self.source_hash, &key);
-        let found = cache::read_entry(&dir, &key, self.source_hash).and_then(|e| self.load(&e).map(|s| (e, s)));
+        let attempt = |key: &str| {
+            let dir = cache::entry_dir(&cache, self.path, self.source_hash, key);
+            let found = cache::read_entry(&dir, key, self.source_hash).and_then(|e| self.load(&e).map(|s| (e, s)));
+            (dir, found)
+        };
+        let (remembered, from_memo) = self.key(&cache, &rustc).ok()?;
+        let (mut dir, mut found) = attempt(&remembered);
+        if found.is_err() && from_memo {
+            // A remembered key without a usable entry: the code decides.
+            let key = cache::model_key(&self.emit().ok()?.text, &rustc);
+            if key != remembered {
+                if let Some(memo) = cache::key_memo(&cache, self.source_hash, &rustc) {
+                    cache::write_key_memo(&memo, &key);
+                }
+                (dir, found) = attempt(&key);
+            }
+        }
         match found {
             Ok(found) => Some(found),
             Err(why) => {
@@ -339,8 +371,19 @@ impl Prepared<'_> {
         let cache = cache_dir(options).ok_or(LoadError::NoCacheDir)?;
         std::fs::create_dir_all(&cache).map_err(|e| LoadError::io(&cache, e))?;
         let rustc = compile::find_rustc(options.rustc.as_deref(), &cache)?;
+        let (remembered, _) = self.key(&cache, &rustc)?;
+        let dir = cache::entry_dir(&cache, self.path, self.source_hash, &remembered);
+        if let Ok(entry) = cache::read_entry(&dir, &remembered, self.source_hash)
+            && let Ok(system) = self.load(&entry)
+        {
+            return Ok((entry, system));
+        }
+        // Building: the key from the code itself, whatever the memo said.
         let emitted = self.emit()?;
         let key = cache::model_key(&emitted.text, &rustc);
+        if let Some(memo) = cache::key_memo(&cache, self.source_hash, &rustc) {
+            cache::write_key_memo(&memo, &key);
+        }
         let dir = cache::entry_dir(&cache, self.path, self.source_hash, &key);
         let replacing = match cache::read_entry(&dir, &key, self.source_hash) {
             Ok(entry) => match self.load(&entry) {

@@ -184,6 +184,38 @@ fn a_second_open_finds_the_entry_without_compiling() {
     assert_eq!(again.library, first.library);
 }
 
+/// The key memo (`keys/`) spares a second open the code generation; it is
+/// only a shortcut: a memo that is garbage, or names a key with no entry,
+/// is overruled by the key computed from the code, and then corrected.
+#[test]
+fn a_remembered_key_is_a_shortcut_never_an_authority() {
+    let tmp = Temp::new("memo");
+    let cache = tmp.path().join("cache");
+    let model = copy_model("teaching/pendulum.gmodel", tmp.path(), commented);
+    let built = compile_cached(&model, &options(&cache, BackendChoice::Compiled)).unwrap();
+    let memos: Vec<PathBuf> = std::fs::read_dir(cache.join("keys")).unwrap().flatten().map(|e| e.path()).collect();
+    assert_eq!(memos.len(), 1, "{memos:?}");
+    let memo = &memos[0];
+    assert_eq!(std::fs::read_to_string(memo).unwrap(), built.key);
+    let wrong = "0123456789abcdef0123456789abcdef";
+    assert_ne!(wrong, built.key);
+    for (what, text) in [("garbage", "not a key"), ("a key without an entry", wrong), ("empty", "")] {
+        std::fs::write(memo, text).unwrap();
+        for choice in [BackendChoice::Auto, BackendChoice::Compiled] {
+            let m = open_with(&model, &cache, choice);
+            let e = entry(&m);
+            assert!(!e.built_now, "{what}, {choice:?}: compiled again");
+            assert_eq!(e.dir, built.dir, "{what}, {choice:?}");
+            assert_eq!(std::fs::read_to_string(memo).unwrap(), built.key, "{what}, {choice:?}: the memo is corrected");
+            std::fs::write(memo, text).unwrap();
+        }
+    }
+    // Without its memo, an open computes the key and remembers it.
+    std::fs::remove_file(memo).unwrap();
+    assert_eq!(entry(&open_with(&model, &cache, BackendChoice::Auto)).dir, built.dir);
+    assert_eq!(std::fs::read_to_string(memo).unwrap(), built.key);
+}
+
 #[test]
 fn an_edited_model_gets_a_new_key_and_never_a_stale_entry() {
     let tmp = Temp::new("edit");
