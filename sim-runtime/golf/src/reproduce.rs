@@ -361,8 +361,10 @@ fn stiffness_sweep(report: &mut String, out: &Path, swings: &Swings) -> Result<(
                 for &(k, v) in &set.values {
                     scaled.constants[k] = v * f64::from(pct) / 100.0;
                 }
-                // A stiffness whose swing fails to integrate has no point on the curve.
-                Ok(scaled.objective()?.evaluate(&p.controls, &DriveOptions::default()).ok().map(|e| (pct, e.speed, e.objective)))
+                // A stiffness whose swing fails to integrate, or never reaches
+                // the ball (its speed is 0 by definition), has no point on the curve.
+                let e = scaled.objective()?.evaluate(&p.controls, &DriveOptions::default()).ok();
+                Ok(e.filter(|e| e.result.stop.is_some()).map(|e| (pct, e.speed, e.objective)))
             })
             .collect::<Result<_, _>>()?;
         for (pct, v, o) in swings.into_iter().flatten() {
