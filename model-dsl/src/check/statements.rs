@@ -675,21 +675,26 @@ impl Checker<'_> {
         self.spans.constraints.push(span);
     }
 
-    fn limit(&mut self, name: &ast::Name, args: &[ast::Assign], span: Span) {
-        const KEYS: &[&str] = &["coordinate", "lower", "upper", "stiffness", "damping"];
-        let get = |k: &str| args.iter().find(|a| a.name.as_str() == k);
+    /// Every `key = value` of a statement is one of `keys`, once.
+    fn check_settings(&mut self, what: &str, keys: &[&str], args: &[ast::Assign]) {
         for a in args {
-            if !KEYS.contains(&a.name.as_str()) {
-                let hint = match crate::diag::suggest(a.name.as_str(), KEYS.iter().copied()) {
+            if !keys.contains(&a.name.as_str()) {
+                let hint = match crate::diag::suggest(a.name.as_str(), keys.iter().copied()) {
                     Some(s) => format!("; did you mean `{s}`?"),
-                    None => format!(" (known: {})", KEYS.join(", ")),
+                    None => format!(" (known: {})", keys.join(", ")),
                 };
-                self.error(a.name.span, format!("unknown limit setting `{}`{hint}", a.name.as_str()));
+                self.error(a.name.span, format!("unknown {what} setting `{}`{hint}", a.name.as_str()));
             }
             if args.iter().filter(|b| b.name.as_str() == a.name.as_str()).count() > 1 {
                 self.error(a.name.span, format!("`{}` is given twice", a.name.as_str()));
             }
         }
+    }
+
+    fn limit(&mut self, name: &ast::Name, args: &[ast::Assign], span: Span) {
+        const KEYS: &[&str] = &["coordinate", "lower", "upper", "stiffness", "damping"];
+        let get = |k: &str| args.iter().find(|a| a.name.as_str() == k);
+        self.check_settings("limit", KEYS, args);
         let (Some(coord_arg), Some(stiffness_arg)) = (get("coordinate"), get("stiffness")) else {
             return self.error(span, format!("limit `{}` needs `coordinate = ...` and `stiffness = ...`", name.as_str()));
         };
@@ -750,18 +755,7 @@ impl Checker<'_> {
     fn actuator(&mut self, name: &ast::Name, args: &[ast::Assign], span: Span) {
         const KEYS: &[&str] = &["input", "peak", "vmax", "rise", "shape", "velocity", "direction", "cutoff", "duration"];
         let get = |k: &str| args.iter().find(|a| a.name.as_str() == k);
-        for a in args {
-            if !KEYS.contains(&a.name.as_str()) {
-                let hint = match crate::diag::suggest(a.name.as_str(), KEYS.iter().copied()) {
-                    Some(s) => format!("; did you mean `{s}`?"),
-                    None => format!(" (known: {})", KEYS.join(", ")),
-                };
-                self.error(a.name.span, format!("unknown actuator setting `{}`{hint}", a.name.as_str()));
-            }
-            if args.iter().filter(|b| b.name.as_str() == a.name.as_str()).count() > 1 {
-                self.error(a.name.span, format!("`{}` is given twice", a.name.as_str()));
-            }
-        }
+        self.check_settings("actuator", KEYS, args);
         let mut missing = Vec::new();
         for k in ["input", "peak", "vmax", "rise", "shape", "velocity"] {
             if get(k).is_none() {
