@@ -330,21 +330,7 @@ impl<'a> ConstraintSet<'a> {
         }
         let position_residual = largest(&self.values[l.position..l.position + l.n_position]);
         // The velocity rows and the held locks, at the final positions.
-        let rows = l.n_velocity + held.len();
-        for i in 0..l.n_velocity {
-            self.rows[i * nu..(i + 1) * nu].copy_from_slice(&self.values[l.velocity_matrix + i * nu..l.velocity_matrix + (i + 1) * nu]);
-            self.residual[i] = self.velocity_residual(i, &y[nq..]);
-        }
-        for (k, &lock) in held.iter().enumerate() {
-            let (d, c, c0) = &self.lock_rows[lock];
-            let i = l.n_velocity + k;
-            let row = &mut self.rows[i * nu..(i + 1) * nu];
-            for (r, c) in row.iter_mut().zip(c) {
-                *r = -c;
-            }
-            row[*d] += 1.0;
-            self.residual[i] = y[nq + d] - c.iter().zip(&y[nq..]).map(|(c, u)| c * u).sum::<f64>() - c0;
-        }
+        let rows = self.fill_velocity_rows(&y[nq..], held);
         if largest(&self.residual[..rows]) > 0.0 {
             if !self.correct(rows, nu, &mut y[nq..]) {
                 let all = vec![true; nu];
@@ -522,28 +508,35 @@ impl<'a> ConstraintSet<'a> {
     }
 
     /// The velocity rows `[A; lock rows]` and minus their residuals at `u`.
-    fn velocity_system(&self, u: &[f64], held: &[usize]) -> (DMatrix<f64>, DVector<f64>) {
+    fn velocity_system(&mut self, u: &[f64], held: &[usize]) -> (DMatrix<f64>, DVector<f64>) {
+        let rows = self.fill_velocity_rows(u, held);
+        let a = DMatrix::from_row_slice(rows, u.len(), &self.rows[..rows * u.len()]);
+        let rhs = DVector::from_iterator(rows, self.residual[..rows].iter().map(|r| -r));
+        (a, rhs)
+    }
+
+    /// The velocity rows, then one row per held lock (`u_d - Σ cₖ uₖ`), at
+    /// speeds `u`: their coefficients into `rows` (row-major, one column per
+    /// speed) and their residuals into `residual`, without allocating (the
+    /// projection runs this after every step). Returns the number of rows.
+    fn fill_velocity_rows(&mut self, u: &[f64], held: &[usize]) -> usize {
         let l = self.layout;
         let nu = u.len();
-        let rows = l.n_velocity + held.len();
-        let mut a = DMatrix::zeros(rows, nu);
-        let mut rhs = DVector::zeros(rows);
         for i in 0..l.n_velocity {
-            for j in 0..nu {
-                a[(i, j)] = self.values[l.velocity_matrix + i * nu + j];
-            }
-            rhs[i] = -self.velocity_residual(i, u);
+            self.residual[i] = self.velocity_residual(i, u);
+            self.rows[i * nu..(i + 1) * nu].copy_from_slice(&self.values[l.velocity_matrix + i * nu..l.velocity_matrix + (i + 1) * nu]);
         }
         for (k, &lock) in held.iter().enumerate() {
             let (d, c, c0) = &self.lock_rows[lock];
             let i = l.n_velocity + k;
-            for j in 0..nu {
-                a[(i, j)] = -c[j];
+            let row = &mut self.rows[i * nu..(i + 1) * nu];
+            for (r, c) in row.iter_mut().zip(c) {
+                *r = -c;
             }
-            a[(i, *d)] += 1.0;
-            rhs[i] = -(u[*d] - c.iter().zip(u).map(|(c, u)| c * u).sum::<f64>() - c0);
+            row[*d] += 1.0;
+            self.residual[i] = u[*d] - c.iter().zip(u).map(|(c, u)| c * u).sum::<f64>() - c0;
         }
-        (a, rhs)
+        l.n_velocity + held.len()
     }
 
     /// Fails when the velocity rows with the held locks are rank deficient
