@@ -26,6 +26,21 @@ impl Bounds {
     /// If the lengths differ or are zero, if a bound is NaN, if `lower[i] >
     /// upper[i]`, or if a lower bound is +∞ or an upper bound −∞.
     pub fn new(lower: Vec<f64>, upper: Vec<f64>) -> Result<Self, ConfigError> {
+        let bounds = Bounds { lower, upper };
+        bounds.validate()?;
+        Ok(bounds)
+    }
+
+    /// Checks the invariants of [`Bounds::new`] again. Deserialisation
+    /// bypasses the constructor, so bounds read from a checkpoint are only
+    /// trustworthy after this: inverted or NaN bounds would make `clamp`
+    /// panic, and mismatched lengths would silently ignore variables.
+    ///
+    /// # Errors
+    ///
+    /// As [`Bounds::new`].
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let (lower, upper) = (&self.lower, &self.upper);
         if lower.is_empty() {
             return Err(ConfigError::invalid("bounds", "no variables"));
         }
@@ -36,7 +51,7 @@ impl Bounds {
                 found: upper.len(),
             });
         }
-        for (i, (&lo, &hi)) in lower.iter().zip(&upper).enumerate() {
+        for (i, (&lo, &hi)) in lower.iter().zip(upper).enumerate() {
             if lo.is_nan()
                 || hi.is_nan()
                 || lo > hi
@@ -49,7 +64,7 @@ impl Bounds {
                 ));
             }
         }
-        Ok(Bounds { lower, upper })
+        Ok(())
     }
 
     /// The same bounds `[lower, upper]` for each of `n` variables.
@@ -152,6 +167,13 @@ mod tests {
         assert!(Bounds::new(vec![1.0], vec![0.0]).is_err());
         assert!(Bounds::new(vec![f64::NAN], vec![0.0]).is_err());
         assert!(Bounds::new(vec![f64::INFINITY], vec![f64::INFINITY]).is_err());
+        // Deserialisation bypasses `new`; `validate` catches what it let in.
+        let inverted: Bounds =
+            serde_json::from_str(r#"{"lower":["1"],"upper":["0"]}"#).unwrap();
+        assert!(inverted.validate().is_err());
+        let short: Bounds =
+            serde_json::from_str(r#"{"lower":["0","0"],"upper":["1"]}"#).unwrap();
+        assert!(short.validate().is_err());
         let b = Bounds::new(vec![0.0, f64::NEG_INFINITY], vec![f64::INFINITY, 1.0]).unwrap();
         assert!(!b.is_finite());
         assert!(b.is_bounded(0) && b.is_bounded(1));

@@ -43,7 +43,10 @@ use serde::{Deserialize, Serialize};
 use super::bounds::{Bounds, ConfigError};
 use super::eigen::symmetric_eigen;
 use super::random::{standard_normals, stream};
-use super::{Optimizer, exact};
+use super::{
+    MAX_POPULATION, Optimizer, check_finite, check_len, check_positive, check_vector,
+    config_message, exact,
+};
 
 const PURPOSE_SAMPLE: u64 = 0x636D_0001;
 const PURPOSE_RESTART: u64 = 0x636D_0002;
@@ -195,6 +198,8 @@ impl CmaesConfig {
             return Err(ConfigError::invalid("sigma", "must be finite and positive"));
         }
         if let Some(b) = &self.bounds {
+            // Bounds read from a checkpoint skipped `Bounds::new`.
+            b.validate()?;
             if b.dimension() != n {
                 return Err(ConfigError::DimensionMismatch {
                     what: "bounds",
@@ -210,6 +215,14 @@ impl CmaesConfig {
             return Err(ConfigError::invalid(
                 "population_size",
                 "must be at least 2",
+            ));
+        }
+        if let Some(l) = self.population_size
+            && l > MAX_POPULATION
+        {
+            return Err(ConfigError::invalid(
+                "population_size",
+                format!("{l} exceeds the cap of {MAX_POPULATION} (see MAX_POPULATION)"),
             ));
         }
         if self.population_growth == 0 {
@@ -323,7 +336,10 @@ pub struct RunSummary {
 impl RunSummary {
     /// Samples it evaluated.
     pub fn evaluations(&self) -> u64 {
-        (self.end_generation - self.start_generation) * self.population_size as u64
+        // Saturating, so that no counter, however large, can panic here.
+        self.end_generation
+            .saturating_sub(self.start_generation)
+            .saturating_mul(self.population_size as u64)
     }
 }
 
@@ -431,6 +447,209 @@ impl Strategy {
     fn stagnation_min_len(&self) -> usize {
         let n = self.n() as f64;
         120 + (30.0 * n / self.params.lambda as f64).ceil() as usize
+    }
+
+    /// Length of the best and median histories after `iteration`
+    /// generations of the run.
+    fn stagnation_window(&self, iteration: u64) -> usize {
+        self.stagnation_min_len()
+            .max((0.2 * iteration as f64).ceil() as usize)
+            .min(20_000)
+    }
+
+    /// Most entries `penalty.dfithist` reaches (`cmaes.m` keeps
+    /// 20 + 3n/λ of them).
+    fn dfithist_cap(&self) -> usize {
+        (20.0 + 3.0 * self.n() as f64 / self.params.lambda as f64).ceil() as usize
+    }
+
+    /// The checks of [`Optimizer::validate`] for one run's state, `n` the
+    /// configured dimension. `numeric` is false for the state of a finished
+    /// optimiser, which keeps its last run as it ended, possibly on
+    /// non-finite numbers ("numerical: ..."), and never samples again.
+    fn validate(&self, n: usize, numeric: bool) -> Result<(), String> {
+        // Structure first, so that nothing below can index out of range.
+        check_len("strategy.mean", &self.mean, n)?;
+        let p = &self.params;
+        if !(2..=MAX_POPULATION).contains(&p.lambda) {
+            return Err(format!(
+                "strategy.params.lambda: {} is outside 2..={MAX_POPULATION} (see MAX_POPULATION)",
+                p.lambda
+            ));
+        }
+        if !(1..=p.lambda).contains(&p.mu) {
+            return Err(format!(
+                "strategy.params.mu: {} is outside 1..=lambda ({})",
+                p.mu, p.lambda
+            ));
+        }
+        if p.mu != p.lambda / 2 {
+            return Err(format!(
+                "strategy.params.mu: {} is not ⌊lambda/2⌋ = {}",
+                p.mu,
+                p.lambda / 2
+            ));
+        }
+        if p.weights.is_empty() {
+            return Err("strategy.params.weights: empty".into());
+        }
+        check_vector("strategy.params.weights", &p.weights, p.mu)?;
+        if let Some(i) = p.weights.iter().position(|w| *w <= 0.0) {
+            return Err(format!(
+                "strategy.params.weights[{i}]: {:?} is not positive",
+                p.weights[i]
+            ));
+        }
+        let total: f64 = p.weights.iter().sum();
+        if (total - 1.0).abs() > 1e-9 {
+            return Err(format!(
+                "strategy.params.weights: sum to {total:?}, not 1"
+            ));
+        }
+        // Every run uses the defaults for (n, λ); compared with a tolerance
+        // because `ln` and `sqrt` may round differently on another platform.
+        let reference = StrategyParameters::new(n, p.lambda);
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs();
+        for (i, (&w, &r)) in p.weights.iter().zip(&reference.weights).enumerate() {
+            if !close(w, r) {
+                return Err(format!(
+                    "strategy.params.weights[{i}]: {w:?} differs from the default {r:?} for n = {n}, lambda = {}",
+                    p.lambda
+                ));
+            }
+        }
+        for (name, value, default) in [
+            ("mueff", p.mueff, reference.mueff),
+            ("cc", p.cc, reference.cc),
+            ("cs", p.cs, reference.cs),
+            ("c1", p.c1, reference.c1),
+            ("cmu", p.cmu, reference.cmu),
+            ("damps", p.damps, reference.damps),
+            ("chi_n", p.chi_n, reference.chi_n),
+        ] {
+            if !close(value, default) {
+                return Err(format!(
+                    "strategy.params.{name}: {value:?} differs from the default {default:?} for n = {n}, lambda = {}",
+                    p.lambda
+                ));
+            }
+        }
+        let nn = n.saturating_mul(n);
+        check_len("strategy.prev_mean", &self.prev_mean, n)?;
+        check_len("strategy.c", &self.c, nn)?;
+        check_len("strategy.b", &self.b, nn)?;
+        check_len("strategy.d", &self.d, n)?;
+        check_len("strategy.pc", &self.pc, n)?;
+        check_len("strategy.ps", &self.ps, n)?;
+        check_len("strategy.penalty.weights", &self.penalty.weights, n)?;
+        // Each generation appends one entry to each history and trims it to
+        // its window, so their lengths follow from the iteration count.
+        let it = self.iteration;
+        let expected = |cap: usize| it.min(cap as u64);
+        if self.fun_hist.len() as u64 != expected(self.fun_hist_len()) {
+            return Err(format!(
+                "strategy.fun_hist: has {} entries, expected {} after {it} iterations",
+                self.fun_hist.len(),
+                expected(self.fun_hist_len())
+            ));
+        }
+        let window = expected(self.stagnation_window(it));
+        for (name, h) in [
+            ("strategy.best_hist", &self.best_hist),
+            ("strategy.median_hist", &self.median_hist),
+        ] {
+            if h.len() as u64 != window {
+                return Err(format!(
+                    "{name}: has {} entries, expected {window} after {it} iterations",
+                    h.len()
+                ));
+            }
+        }
+        let dfithist = &self.penalty.dfithist;
+        if dfithist.is_empty() || dfithist.len() > self.dfithist_cap() {
+            return Err(format!(
+                "strategy.penalty.dfithist: has {} entries, expected 1..={}",
+                dfithist.len(),
+                self.dfithist_cap()
+            ));
+        }
+        for (name, v) in [
+            ("strategy.penalty.dfithist", dfithist),
+            ("strategy.penalty.weights", &self.penalty.weights),
+        ] {
+            if let Some(i) = v.iter().position(|x| !(*x >= 0.0)) {
+                return Err(format!("{name}[{i}]: {:?} is not a non-negative number", v[i]));
+            }
+        }
+        for (name, h) in [
+            ("strategy.fun_hist", &self.fun_hist),
+            ("strategy.best_hist", &self.best_hist),
+            ("strategy.median_hist", &self.median_hist),
+        ] {
+            // Costs of failures are +∞; NaN never enters.
+            if let Some(i) = h.iter().position(|x| x.is_nan()) {
+                return Err(format!("{name}[{i}]: NaN"));
+            }
+        }
+        if !numeric {
+            return Ok(());
+        }
+        // What the termination criteria guarantee of a run that goes on.
+        check_finite("strategy.mean", &self.mean)?;
+        check_finite("strategy.prev_mean", &self.prev_mean)?;
+        check_finite("strategy.pc", &self.pc)?;
+        check_finite("strategy.ps", &self.ps)?;
+        check_positive("strategy.sigma", self.sigma)?;
+        check_positive("strategy.sigma0", self.sigma0)?;
+        check_finite("strategy.c", &self.c)?;
+        check_finite("strategy.b", &self.b)?;
+        for (i, &d) in self.d.iter().enumerate() {
+            check_positive(&format!("strategy.d[{i}]"), d)?;
+        }
+        let (c, b, d) = (&self.c, &self.b, &self.d);
+        let mut largest = 0.0f64;
+        for r in 0..n {
+            if c[r * n + r] <= 0.0 {
+                return Err(format!(
+                    "strategy.c[{}]: diagonal entry {:?} is not positive",
+                    r * n + r,
+                    c[r * n + r]
+                ));
+            }
+            for k in 0..n {
+                if c[r * n + k] != c[k * n + r] {
+                    return Err(format!(
+                        "strategy.c[{}]: not symmetric ({:?} against {:?})",
+                        r * n + k,
+                        c[r * n + k],
+                        c[k * n + r]
+                    ));
+                }
+                largest = largest.max(c[r * n + k].abs());
+            }
+        }
+        // B and D are the eigendecomposition of C, to the Jacobi solver's
+        // accuracy (about n·ε); 1e-6 only catches edited matrices.
+        for r in 0..n {
+            for k in 0..n {
+                let dot: f64 = (0..n).map(|i| b[i * n + r] * b[i * n + k]).sum();
+                let identity = if r == k { 1.0 } else { 0.0 };
+                if (dot - identity).abs() > 1e-6 {
+                    return Err(format!(
+                        "strategy.b: columns {r} and {k} are not orthonormal (dot product {dot:?})"
+                    ));
+                }
+                let bdb: f64 = (0..n).map(|i| b[r * n + i] * d[i] * d[i] * b[k * n + i]).sum();
+                if (bdb - c[r * n + k]).abs() > 1e-6 * largest {
+                    return Err(format!(
+                        "strategy.c[{}]: {:?} is not B·D²·Bᵀ = {bdb:?} (strategy.b, strategy.d)",
+                        r * n + k,
+                        c[r * n + k]
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The penalty of Hansen et al. (2009), `cmaes.m`'s "handle boundaries"
@@ -753,13 +972,30 @@ impl Cmaes {
                     ));
                     return;
                 }
-                (large_lambda.saturating_mul(self.config.population_growth), 1.0, false)
+                let lambda = large_lambda.saturating_mul(self.config.population_growth);
+                if lambda > MAX_POPULATION {
+                    self.finished = Some(format!(
+                        "{reason} (run {} of {}, λ = {}; the next λ = {lambda} would exceed the cap of {MAX_POPULATION})",
+                        large.len(),
+                        u64::from(self.config.max_restarts) + 1,
+                        large_lambda
+                    ));
+                    return;
+                }
+                (lambda, 1.0, false)
             }
         };
         let mean = self.restart_mean();
         self.strategy = Strategy::new(&self.config, lambda, mean, sigma_scale);
         self.small = small;
         self.run_start = self.generation;
+    }
+
+    /// λ of the first run.
+    fn initial_lambda(&self) -> usize {
+        self.config
+            .population_size
+            .unwrap_or_else(|| StrategyParameters::default_population_size(self.dimension()))
     }
 
     fn restart_mean(&self) -> Vec<f64> {
@@ -907,10 +1143,7 @@ impl Optimizer for Cmaes {
         }
         st.best_hist.push(sorted_raw[0]);
         st.median_hist.push(median(&sorted_raw));
-        let window = st
-            .stagnation_min_len()
-            .max((0.2 * it as f64).ceil() as usize)
-            .min(20_000);
+        let window = st.stagnation_window(it);
         for h in [&mut st.best_hist, &mut st.median_hist] {
             if h.len() > window {
                 h.drain(..h.len() - window);
@@ -932,6 +1165,115 @@ impl Optimizer for Cmaes {
 
     fn finished(&self) -> Option<String> {
         self.finished.clone()
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        let config = &self.config;
+        if let Some(b) = &config.bounds {
+            b.validate().map_err(|e| format!("config.bounds: {e}"))?;
+        }
+        config.validate().map_err(|e| config_message("config", &e))?;
+        let n = config.dimension();
+        let initial = self.initial_lambda();
+        let ipop = config.restart_regime == RestartRegime::Ipop;
+        // The runs tile the generations [0, run_start) without gaps, the
+        // large ones growing λ by `population_growth` each time.
+        let mut end = 0u64;
+        let mut last_large: Option<usize> = None;
+        let mut large_runs = 0u64;
+        for (i, r) in self.runs.iter().enumerate() {
+            let f = format!("runs[{i}]");
+            if r.start_generation != end {
+                return Err(format!(
+                    "{f}.start_generation: {} but the run before ended at generation {end}",
+                    r.start_generation
+                ));
+            }
+            if r.end_generation <= r.start_generation {
+                return Err(format!(
+                    "{f}.end_generation: {} is not after start_generation {}",
+                    r.end_generation, r.start_generation
+                ));
+            }
+            if !(2..=MAX_POPULATION).contains(&r.population_size) {
+                return Err(format!(
+                    "{f}.population_size: {} is outside 2..={MAX_POPULATION}",
+                    r.population_size
+                ));
+            }
+            if r.small {
+                if ipop || i == 0 {
+                    return Err(format!(
+                        "{f}.small: a small-population run {}",
+                        if ipop { "in the IPOP regime" } else { "as the first run" }
+                    ));
+                }
+            } else {
+                let expected = last_large.map_or(initial, |l| l.saturating_mul(config.population_growth));
+                if r.population_size != expected {
+                    return Err(format!(
+                        "{f}.population_size: {} but the restart schedule gives {expected}",
+                        r.population_size
+                    ));
+                }
+                last_large = Some(r.population_size);
+                large_runs += 1;
+            }
+            end = r.end_generation;
+        }
+        if large_runs > u64::from(config.max_restarts) + 1 {
+            return Err(format!(
+                "runs: {large_runs} large-population runs, more than config.max_restarts + 1 = {}",
+                u64::from(config.max_restarts) + 1
+            ));
+        }
+        if self.small && (ipop || self.runs.is_empty()) {
+            return Err("small: a small-population run without a preceding large one in the BIPOP regime".into());
+        }
+        let lambda = self.strategy.params.lambda;
+        match (&self.finished, self.runs.last()) {
+            (Some(_), None) => return Err("finished: set, but no run has ended".into()),
+            (Some(_), Some(last)) => {
+                // Finishing keeps the last run's state as it ended.
+                if self.run_start != last.start_generation || self.generation != last.end_generation {
+                    return Err(format!(
+                        "run_start, generation: {} and {} are not those of the last run ({} to {})",
+                        self.run_start, self.generation, last.start_generation, last.end_generation
+                    ));
+                }
+                if lambda != last.population_size {
+                    return Err(format!(
+                        "strategy.params.lambda: {lambda} but the last run had {}",
+                        last.population_size
+                    ));
+                }
+            }
+            (None, _) => {
+                if self.run_start != end {
+                    return Err(format!(
+                        "run_start: {} but the last run ended at generation {end}",
+                        self.run_start
+                    ));
+                }
+                let expected = last_large.map_or(initial, |l| l.saturating_mul(config.population_growth));
+                if !self.small && lambda != expected {
+                    return Err(format!(
+                        "strategy.params.lambda: {lambda} but the restart schedule gives {expected}"
+                    ));
+                }
+            }
+        }
+        if self.run_start.checked_add(self.strategy.iteration) != Some(self.generation) {
+            return Err(format!(
+                "strategy.iteration: {} is not generation - run_start = {} - {}",
+                self.strategy.iteration, self.generation, self.run_start
+            ));
+        }
+        // `tell` adds one to the counters.
+        if self.generation == u64::MAX {
+            return Err("generation: at the largest u64".into());
+        }
+        self.strategy.validate(n, self.finished.is_none())
     }
 }
 

@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 
 use super::bounds::{Bounds, ConfigError};
 use super::random::stream;
-use super::{Optimizer, exact};
+use super::{MAX_POPULATION, Optimizer, check_len, check_vector, config_message, exact};
 
 const PURPOSE_INIT: u64 = 0x6741_0001;
 const PURPOSE_SELECT: u64 = 0x6741_0002;
@@ -110,7 +110,7 @@ impl GaConfig {
             .any(|(lo, hi)| !(lo.is_finite() && hi.is_finite() && lo <= hi))
         {
             return Err(ConfigError::invalid(
-                "initial range",
+                "init_lower, init_upper",
                 "needs finite init_lower <= init_upper",
             ));
         }
@@ -118,6 +118,15 @@ impl GaConfig {
             return Err(ConfigError::invalid(
                 "population_size",
                 "must be at least 1",
+            ));
+        }
+        if self.population_size > MAX_POPULATION {
+            return Err(ConfigError::invalid(
+                "population_size",
+                format!(
+                    "{} exceeds the cap of {MAX_POPULATION} (see MAX_POPULATION)",
+                    self.population_size
+                ),
             ));
         }
         if self.max_generations == 0 {
@@ -142,14 +151,16 @@ impl GaConfig {
                 "must be finite and positive",
             ));
         }
-        if let Some(b) = &self.bounds
-            && b.dimension() != n
-        {
-            return Err(ConfigError::DimensionMismatch {
-                what: "bounds",
-                expected: n,
-                found: b.dimension(),
-            });
+        if let Some(b) = &self.bounds {
+            // Bounds read from a checkpoint skipped `Bounds::new`.
+            b.validate()?;
+            if b.dimension() != n {
+                return Err(ConfigError::DimensionMismatch {
+                    what: "bounds",
+                    expected: n,
+                    found: b.dimension(),
+                });
+            }
         }
         Ok(())
     }
@@ -401,6 +412,40 @@ impl Optimizer for GeneticAlgorithm {
         }
         self.population = newpop;
         self.generation += 1;
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        let config = &self.config;
+        if let Some(b) = &config.bounds {
+            b.validate().map_err(|e| format!("config.bounds: {e}"))?;
+        }
+        config.validate().map_err(|e| config_message("config", &e))?;
+        // Generation 1 is the initial population; `max_generations + 1`
+        // means finished, and nothing advances it further.
+        if !(1..=config.max_generations.saturating_add(1)).contains(&self.generation) {
+            return Err(format!(
+                "generation: {} is outside 1..={} (config.max_generations + 1)",
+                self.generation,
+                config.max_generations.saturating_add(1)
+            ));
+        }
+        // `tell` adds one to it.
+        if self.generation == u64::MAX {
+            return Err("generation: at the largest u64".into());
+        }
+        check_len("population", &self.population, config.population_size)
+            .map_err(|e| format!("{e} (config.population_size)"))?;
+        let n = config.genes();
+        for (i, x) in self.population.iter().enumerate() {
+            check_vector(&format!("population[{i}]"), x, n)?;
+            // Every individual was clamped into the bounds when it was made.
+            if let Some(b) = &config.bounds
+                && !b.contains(x)
+            {
+                return Err(format!("population[{i}]: lies outside config.bounds"));
+            }
+        }
+        Ok(())
     }
 
     fn finished(&self) -> Option<String> {

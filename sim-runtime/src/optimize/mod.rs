@@ -34,6 +34,10 @@
 //!   exactly the result of an uninterrupted one. Floats in checkpoints are
 //!   written as strings holding Rust's shortest round-trip representation,
 //!   because serde_json's default float parser is not correctly rounded.
+//!   A checkpoint is a file anyone can edit, so resuming checks every field
+//!   ([`Optimizer::validate`]) before the state is used: a damaged or edited
+//!   checkpoint is an [`OptimizeError::Invalid`], never a panic or a run
+//!   that silently continues from nonsense.
 
 pub mod bounds;
 pub mod cmaes;
@@ -52,6 +56,18 @@ pub use runner::{
     Best, GenerationRecord, Limits, ObjectiveValue, OptimizeError, Progress, Report, Runner,
     StopReason,
 };
+
+/// The largest population (candidates per generation) any optimiser here
+/// accepts, from its configuration, from a checkpoint, or by growing it at
+/// a restart.
+///
+/// Every candidate is a whole simulation: the thesis's complete GA run is
+/// 400 000 of them, so a single generation of more than 100 000 is far
+/// beyond any budget this project runs, and a larger value can only come
+/// from a damaged checkpoint or runaway restart growth. Without a cap, such
+/// a value makes `ask` try to allocate λ sample vectors (and CMA-ES μ
+/// weights) at once and the process aborts, which no caller can handle.
+pub const MAX_POPULATION: usize = 100_000;
 
 /// The ask/tell interface shared by the optimisers.
 ///
@@ -86,6 +102,69 @@ pub trait Optimizer {
     /// `Some(reason)` once the method has nothing more to do (the thesis GA
     /// after its last scheduled generation, CMA-ES after its last restart).
     fn finished(&self) -> Option<String>;
+
+    /// Checks that every field of the state is consistent with the
+    /// configuration and the dimension (vector lengths, finite values,
+    /// counters, sizes within [`MAX_POPULATION`], ...), so that `ask` and
+    /// `tell` can neither panic, nor abort on a huge allocation, nor go on
+    /// from a state no run could have reached.
+    ///
+    /// States built by the constructors and advanced by `tell` always pass;
+    /// the check exists because a deserialised state (a checkpoint, which
+    /// is a text file) bypasses the constructors. [`Runner::resume`] calls
+    /// it.
+    ///
+    /// # Errors
+    ///
+    /// The first problem found, as `"field: what is wrong"`, the field
+    /// named by its path in the serialised state (`"config.bounds"`,
+    /// `"strategy.sigma"`, `"population[3]"`).
+    fn validate(&self) -> Result<(), String>;
+}
+
+/// `field: has L entries, expected N`, for [`Optimizer::validate`].
+pub(crate) fn check_len<T>(field: &str, v: &[T], n: usize) -> Result<(), String> {
+    if v.len() == n {
+        Ok(())
+    } else {
+        Err(format!("{field}: has {} entries, expected {n}", v.len()))
+    }
+}
+
+/// The first non-finite entry, for [`Optimizer::validate`].
+pub(crate) fn check_finite(field: &str, v: &[f64]) -> Result<(), String> {
+    match v.iter().position(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(format!("{field}[{i}]: {:?} is not finite", v[i])),
+    }
+}
+
+/// Length and finiteness of a state vector, for [`Optimizer::validate`].
+pub(crate) fn check_vector(field: &str, v: &[f64], n: usize) -> Result<(), String> {
+    check_len(field, v, n)?;
+    check_finite(field, v)
+}
+
+/// A finite, strictly positive scalar, for [`Optimizer::validate`].
+pub(crate) fn check_positive(field: &str, x: f64) -> Result<(), String> {
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        Err(format!("{field}: {x:?} is not a finite positive number"))
+    }
+}
+
+/// A configuration error as a located validation message: `prefix.what:
+/// reason`.
+pub(crate) fn config_message(prefix: &str, e: &ConfigError) -> String {
+    match e {
+        ConfigError::DimensionMismatch {
+            what,
+            expected,
+            found,
+        } => format!("{prefix}.{what}: has {found} entries, expected {expected}"),
+        ConfigError::Invalid { what, reason } => format!("{prefix}.{what}: {reason}"),
+    }
 }
 
 /// Whether the [`Runner`] maximises (the default: clubhead speed) or

@@ -16,6 +16,14 @@
 //! from (seed, generation, ...), a run killed at any point and resumed loses
 //! at most the generation in progress and ends with exactly the result of an
 //! uninterrupted run.
+//!
+//! Resuming trusts nothing in the file: every field of the runner's own
+//! state and of the optimiser ([`Optimizer::validate`]) is checked before
+//! the state is used, and a run identity ([`Runner::with_identity`],
+//! [`Runner::resume_checked`]) records what was being optimised, so that a
+//! checkpoint is not continued by a run with other options. The errors say
+//! which of these failed ([`OptimizeError`]), so that a caller can give a
+//! hint that fits.
 
 use std::fs::{self, File};
 use std::io::{self, Write};
@@ -28,7 +36,7 @@ use rayon::prelude::*;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-use super::{Direction, Optimizer, exact};
+use super::{Direction, MAX_POPULATION, Optimizer, check_vector, exact};
 
 /// What an objective may return. `None`, `Err(_)` and non-finite values all
 /// mean "this evaluation failed" and are scored as the worst possible value.
@@ -152,8 +160,23 @@ pub struct Report {
     pub history: Vec<GenerationRecord>,
 }
 
-/// Errors of [`Runner::run`] and [`Runner::resume`]: checkpoint I/O only
-/// (failed evaluations are never errors).
+/// Errors of [`Runner::run`], [`Runner::resume`] and
+/// [`Runner::resume_checked`]: all about the checkpoint (failed evaluations
+/// are never errors). The variants tell the causes apart, in the order
+/// resuming meets them, so that a caller can give the fitting hint:
+///
+/// * [`Io`](OptimizeError::Io): the file could not be read (missing, no
+///   permission) or written. Nothing about its content is known.
+/// * [`Json`](OptimizeError::Json): it is a checkpoint of a supported
+///   version but does not parse as one of *this optimiser type* (e.g. a
+///   GA checkpoint resumed as CMA-ES), or it is not JSON at all, or not a
+///   checkpoint at all.
+/// * [`Format`](OptimizeError::Format): a checkpoint of another format or
+///   version.
+/// * [`Invalid`](OptimizeError::Invalid): it parses, but a field is
+///   inconsistent (edited or damaged); the message names the field.
+/// * [`Mismatch`](OptimizeError::Mismatch): a sound checkpoint, but of
+///   another run (its identity differs from the expected one).
 #[derive(Debug, thiserror::Error)]
 pub enum OptimizeError {
     /// Reading or writing the checkpoint failed.
@@ -165,7 +188,8 @@ pub enum OptimizeError {
         #[source]
         source: io::Error,
     },
-    /// The checkpoint is not valid JSON for this optimiser.
+    /// The checkpoint is not valid JSON for this optimiser (or could not be
+    /// serialised).
     #[error("checkpoint {}: {source}", path.display())]
     Json {
         /// The checkpoint path.
@@ -182,6 +206,27 @@ pub enum OptimizeError {
         /// What is wrong.
         message: String,
     },
+    /// The checkpoint parses but its state is inconsistent: a field no run
+    /// could have written (a short vector, a NaN step size, counters that
+    /// disagree, ...).
+    #[error("checkpoint {}: {message}", path.display())]
+    Invalid {
+        /// The checkpoint path.
+        path: PathBuf,
+        /// `field: what is wrong`, the field by its path in the JSON
+        /// (`optimizer.strategy.sigma`, `state.best.objective`).
+        message: String,
+    },
+    /// The checkpoint is sound but records another run than the one being
+    /// resumed ([`Runner::resume_checked`]).
+    #[error("checkpoint {}: written by another run: {}", path.display(), differences.join("; "))]
+    Mismatch {
+        /// The checkpoint path.
+        path: PathBuf,
+        /// One line per differing identity key, e.g. `golfer: the
+        /// checkpoint has "medium", this run "fast"`.
+        differences: Vec<String>,
+    },
 }
 
 const CHECKPOINT_FORMAT: &str = "gsim-optimize-checkpoint";
@@ -196,6 +241,210 @@ struct RunState {
     history: Vec<GenerationRecord>,
 }
 
+impl RunState {
+    /// Checks that the counters, the history and the best are what
+    /// [`Runner::record`] would have made of some sequence of generations
+    /// of an optimiser of `dimension` variables.
+    fn validate(&self, dimension: usize, direction: Direction) -> Result<(), String> {
+        if self.failures > self.evaluations {
+            return Err(format!(
+                "state.failures: {} exceeds state.evaluations {}",
+                self.failures, self.evaluations
+            ));
+        }
+        if self.history.len() as u64 != self.generation {
+            return Err(format!(
+                "state.history: has {} records, expected one per generation (state.generation {})",
+                self.history.len(),
+                self.generation
+            ));
+        }
+        let mut evaluations = 0u64;
+        let mut failures = 0u64;
+        let mut running: Option<f64> = None;
+        for (i, r) in self.history.iter().enumerate() {
+            let f = format!("state.history[{i}]");
+            if r.generation != i as u64 + 1 {
+                return Err(format!(
+                    "{f}.generation: {} in the record of generation {}",
+                    r.generation,
+                    i + 1
+                ));
+            }
+            // A generation evaluates between 1 and MAX_POPULATION candidates.
+            let batch = match r.evaluations.checked_sub(evaluations) {
+                Some(b) if (1..=MAX_POPULATION as u64).contains(&b) => b,
+                _ => {
+                    return Err(format!(
+                        "{f}.evaluations: {} after {evaluations} is not a generation of 1 to {MAX_POPULATION} evaluations",
+                        r.evaluations
+                    ));
+                }
+            };
+            if r.failures > batch {
+                return Err(format!(
+                    "{f}.failures: {} exceeds the generation's {batch} evaluations",
+                    r.failures
+                ));
+            }
+            match r.best {
+                Some(b) if !b.is_finite() => {
+                    return Err(format!("{f}.best: {b:?} is not finite"));
+                }
+                Some(_) if r.failures == batch => {
+                    return Err(format!("{f}.best: set although every evaluation failed"));
+                }
+                None if r.failures < batch => {
+                    return Err(format!(
+                        "{f}.best: missing although {} evaluations succeeded",
+                        batch - r.failures
+                    ));
+                }
+                _ => {}
+            }
+            if let Some(b) = r.best
+                && running.is_none_or(|x| direction.is_better(b, x))
+            {
+                running = Some(b);
+            }
+            if r.best_so_far != running {
+                return Err(format!(
+                    "{f}.best_so_far: {:?} but the best of the generations so far is {running:?}",
+                    r.best_so_far
+                ));
+            }
+            evaluations = r.evaluations;
+            failures += r.failures;
+        }
+        if evaluations != self.evaluations {
+            return Err(format!(
+                "state.evaluations: {} but the history counts {evaluations}",
+                self.evaluations
+            ));
+        }
+        if failures != self.failures {
+            return Err(format!(
+                "state.failures: {} but the history counts {failures}",
+                self.failures
+            ));
+        }
+        match (&self.best, running) {
+            (None, None) => Ok(()),
+            (Some(_), None) => Err("state.best: set although no evaluation succeeded".into()),
+            (None, Some(_)) => Err("state.best: missing although the history has a best".into()),
+            (Some(b), Some(r)) => {
+                check_vector("state.best.x", &b.x, dimension)
+                    .map_err(|e| format!("{e} (the optimiser's dimension)"))?;
+                if !b.objective.is_finite() {
+                    return Err(format!(
+                        "state.best.objective: {:?} is not finite",
+                        b.objective
+                    ));
+                }
+                if b.objective != r {
+                    return Err(format!(
+                        "state.best.objective: {:?} but the best of the history is {r:?}",
+                        b.objective
+                    ));
+                }
+                if !(1..=self.generation).contains(&b.generation) {
+                    return Err(format!(
+                        "state.best.generation: {} is outside 1..={}",
+                        b.generation, self.generation
+                    ));
+                }
+                let g = (b.generation - 1) as usize;
+                if self.history[g].best != Some(b.objective) {
+                    return Err(format!(
+                        "state.best.generation: generation {} did not find the best objective",
+                        b.generation
+                    ));
+                }
+                let first = if g == 0 { 1 } else { self.history[g - 1].evaluations + 1 };
+                if !(first..=self.history[g].evaluations).contains(&b.evaluation) {
+                    return Err(format!(
+                        "state.best.evaluation: {} is not one of generation {}'s ({first} to {})",
+                        b.evaluation, b.generation, self.history[g].evaluations
+                    ));
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+impl Limits {
+    /// A target that is not finite would stop every run at once (NaN) or
+    /// never; no ordinary run sets one.
+    fn validate(&self) -> Result<(), String> {
+        match self.target {
+            Some(t) if !t.is_finite() => Err(format!("limits.target: {t:?} is not finite")),
+            _ => Ok(()),
+        }
+    }
+}
+
+/// What a checkpoint records of the run that wrote it, compared key by key
+/// (nested objects by dotted paths, anything else as a whole).
+fn identity_differences(stored: &serde_json::Value, expected: &serde_json::Value) -> Vec<String> {
+    use serde_json::Value;
+    // The stored identity went through JSON text, whose float parser is not
+    // correctly rounded; the expected one goes through the same text, so
+    // that a float compares equal to itself.
+    let expected: Value =
+        serde_json::from_str(&expected.to_string()).unwrap_or_else(|_| expected.clone());
+    fn diff(path: &str, stored: &Value, expected: &Value, out: &mut Vec<String>) {
+        match (stored, expected) {
+            (Value::Object(a), Value::Object(b)) => {
+                let keys = b.keys().chain(a.keys().filter(|k| !b.contains_key(*k)));
+                for key in keys {
+                    let p = if path.is_empty() {
+                        key.clone()
+                    } else {
+                        format!("{path}.{key}")
+                    };
+                    match (a.get(key), b.get(key)) {
+                        (Some(x), Some(y)) => diff(&p, x, y, out),
+                        (Some(x), None) => {
+                            out.push(format!("{p}: the checkpoint has {x}, this run has none"));
+                        }
+                        (None, Some(y)) => {
+                            out.push(format!("{p}: the checkpoint has none, this run {y}"));
+                        }
+                        (None, None) => {}
+                    }
+                }
+            }
+            _ if stored == expected => {}
+            _ => {
+                let p = if path.is_empty() { "identity" } else { path };
+                out.push(format!("{p}: the checkpoint has {stored}, this run {expected}"));
+            }
+        }
+    }
+    let mut out = Vec::new();
+    match (stored, &expected) {
+        (Value::Null, Value::Null) => {}
+        (Value::Null, _) => out.push(
+            "identity: the checkpoint records no run identity (written without one), this run expects one"
+                .into(),
+        ),
+        (_, Value::Null) => out.push(format!(
+            "identity: the checkpoint records {stored}, this run expects none"
+        )),
+        _ => diff("", stored, &expected, &mut out),
+    }
+    out
+}
+
+/// The part of a checkpoint read first, so that a file of another format
+/// or version is told apart from a state that does not parse.
+#[derive(Deserialize)]
+struct Header {
+    format: String,
+    version: u32,
+}
+
 #[derive(Serialize)]
 struct CheckpointRef<'a, O> {
     format: &'a str,
@@ -204,16 +453,20 @@ struct CheckpointRef<'a, O> {
     limits: &'a Limits,
     state: &'a RunState,
     optimizer: &'a O,
+    identity: &'a serde_json::Value,
 }
 
+/// A checkpoint as read back; `format` and `version` were checked from the
+/// [`Header`] already.
 #[derive(Deserialize)]
 struct Checkpoint<O> {
-    format: String,
-    version: u32,
     direction: Direction,
     limits: Limits,
     state: RunState,
     optimizer: O,
+    /// Absent from checkpoints written before identities were recorded.
+    #[serde(default)]
+    identity: serde_json::Value,
 }
 
 type ProgressFn<'a> = Box<dyn FnMut(&Progress) + 'a>;
@@ -242,6 +495,7 @@ pub struct Runner<'a, O> {
     progress: Option<ProgressFn<'a>>,
     interrupt: Option<Arc<AtomicBool>>,
     catch_panics: bool,
+    identity: serde_json::Value,
 }
 
 impl<'a, O: Optimizer> Runner<'a, O> {
@@ -258,6 +512,7 @@ impl<'a, O: Optimizer> Runner<'a, O> {
             progress: None,
             interrupt: None,
             catch_panics: true,
+            identity: serde_json::Value::Null,
         }
     }
 
@@ -323,14 +578,39 @@ impl<'a, O: Optimizer> Runner<'a, O> {
         self
     }
 
+    /// Records what this run optimises (normally a JSON object: method,
+    /// model, scenario, control names, bounds, seed, ...) in every
+    /// checkpoint, so that [`resume_checked`](Runner::resume_checked) can
+    /// refuse to continue it as another run. Replaces the identity a
+    /// resumed checkpoint had.
+    pub fn with_identity(mut self, identity: serde_json::Value) -> Self {
+        self.identity = identity;
+        self
+    }
+
+    /// The run identity (`null` if none was set or the checkpoint recorded
+    /// none).
+    pub fn identity(&self) -> &serde_json::Value {
+        &self.identity
+    }
+
     /// Continues the run saved in the checkpoint at `path`: optimiser state,
-    /// best so far, history, counters, direction and limits. The runner keeps
-    /// checkpointing to the same path; the progress callback, interrupt flag
-    /// and panic policy are not saved and must be set again.
+    /// best so far, history, counters, direction, limits and identity. The
+    /// runner keeps checkpointing to the same path; the progress callback,
+    /// interrupt flag and panic policy are not saved and must be set again.
+    ///
+    /// Every field is checked ([`Optimizer::validate`] and the runner's own
+    /// counters, history and best), but not what the checkpoint was made
+    /// for: prefer [`resume_checked`](Runner::resume_checked), or compare
+    /// `optimizer().dimension()` with the objective's.
     ///
     /// # Errors
     ///
-    /// If the file cannot be read or is not a checkpoint of this optimiser.
+    /// [`OptimizeError::Io`] if the file cannot be read,
+    /// [`OptimizeError::Format`] if it is a checkpoint of another format
+    /// version, [`OptimizeError::Json`] if it is not a checkpoint of this
+    /// optimiser type, [`OptimizeError::Invalid`] if a field is
+    /// inconsistent.
     pub fn resume(path: impl AsRef<Path>) -> Result<Self, OptimizeError>
     where
         O: DeserializeOwned,
@@ -340,20 +620,34 @@ impl<'a, O: Optimizer> Runner<'a, O> {
             path: path.clone(),
             source,
         })?;
-        let cp: Checkpoint<O> =
-            serde_json::from_str(&text).map_err(|source| OptimizeError::Json {
-                path: path.clone(),
-                source,
-            })?;
-        if cp.format != CHECKPOINT_FORMAT || cp.version != CHECKPOINT_VERSION {
+        let json = |source| OptimizeError::Json {
+            path: path.clone(),
+            source,
+        };
+        let header: Header = serde_json::from_str(&text).map_err(json)?;
+        if header.format != CHECKPOINT_FORMAT || header.version != CHECKPOINT_VERSION {
             return Err(OptimizeError::Format {
                 path,
                 message: format!(
                     "format {:?} version {} (expected {CHECKPOINT_FORMAT:?} version {CHECKPOINT_VERSION})",
-                    cp.format, cp.version
+                    header.format, header.version
                 ),
             });
         }
+        let cp: Checkpoint<O> = serde_json::from_str(&text).map_err(json)?;
+        let invalid = |message: String| OptimizeError::Invalid {
+            path: path.clone(),
+            message,
+        };
+        // The optimiser first: its dimension is then trustworthy for the
+        // runner's own state.
+        cp.optimizer
+            .validate()
+            .map_err(|m| invalid(format!("optimizer.{m}")))?;
+        cp.limits.validate().map_err(invalid)?;
+        cp.state
+            .validate(cp.optimizer.dimension(), cp.direction)
+            .map_err(invalid)?;
         Ok(Runner {
             optimizer: cp.optimizer,
             direction: cp.direction,
@@ -363,7 +657,37 @@ impl<'a, O: Optimizer> Runner<'a, O> {
             progress: None,
             interrupt: None,
             catch_panics: true,
+            identity: cp.identity,
         })
+    }
+
+    /// [`resume`](Runner::resume), then checks that the checkpoint records
+    /// the run identity `expected` (see
+    /// [`with_identity`](Runner::with_identity)): objects key by key, nested
+    /// objects by dotted paths. A checkpoint without an identity does not
+    /// match a non-null `expected`.
+    ///
+    /// # Errors
+    ///
+    /// Those of [`resume`](Runner::resume), then
+    /// [`OptimizeError::Mismatch`] listing every difference.
+    pub fn resume_checked(
+        path: impl AsRef<Path>,
+        expected: &serde_json::Value,
+    ) -> Result<Self, OptimizeError>
+    where
+        O: DeserializeOwned,
+    {
+        let runner = Self::resume(path.as_ref())?;
+        let differences = identity_differences(&runner.identity, expected);
+        if differences.is_empty() {
+            Ok(runner)
+        } else {
+            Err(OptimizeError::Mismatch {
+                path: path.as_ref().to_path_buf(),
+                differences,
+            })
+        }
     }
 
     /// The optimiser in its current state.
@@ -546,6 +870,7 @@ impl<'a, O: Optimizer> Runner<'a, O> {
             limits: &self.limits,
             state: &self.state,
             optimizer: &self.optimizer,
+            identity: &self.identity,
         };
         let bytes = serde_json::to_vec(&cp).map_err(|source| OptimizeError::Json {
             path: path.clone(),
@@ -664,6 +989,12 @@ mod tests {
         }
         fn finished(&self) -> Option<String> {
             (self.generation >= self.stop_after).then(|| "done".to_string())
+        }
+        fn validate(&self) -> Result<(), String> {
+            if !(1..=MAX_POPULATION).contains(&self.batch) {
+                return Err(format!("batch: {} is out of range", self.batch));
+            }
+            crate::optimize::check_finite("centre", &self.centre)
         }
     }
 
