@@ -547,7 +547,9 @@ fn emit_typed(eq: &Equations) -> TokenStream {
     let state = record("State", "Coordinates then speeds (SI, radians); the default is the model's initial state.", &state_names, &state_init);
     let constants = record("Constants", "Constants; the default is the model's values.", &info.constants, &info.constant_defaults);
     let inputs = record("Inputs", "Specified inputs; the default is the model's values.", &info.inputs, &info.input_defaults);
-    let mut taken = HashSet::new();
+    // The enum's own associated items are taken: a variant named `ALL` must
+    // not shadow `Variant::ALL`.
+    let mut taken: HashSet<String> = ["ALL", "index", "name"].into_iter().map(String::from).collect();
     let variants: Vec<Ident> = info.variants.iter().map(|v| rust_ident(&v.name, &mut taken)).collect();
     let vidx: Vec<usize> = (0..variants.len()).collect();
     let nv = variants.len();

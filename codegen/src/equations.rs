@@ -84,6 +84,13 @@ impl std::fmt::Debug for Equations {
 
 /// Derives the equations of motion of every variant of `model`.
 pub fn derive(model: &Model) -> Result<Equations, DeriveError> {
+    let result = derive_reporting(model);
+    crate::progress::finish();
+    result
+}
+
+fn derive_reporting(model: &Model) -> Result<Equations, DeriveError> {
+    crate::progress::report("kinematics", 0, 1, 0);
     let mut k = Kin::new(model)?;
     let free = free_equations(&mut k)?;
     let mut outputs = Vec::with_capacity(model.outputs.len());
@@ -116,6 +123,8 @@ pub fn derive(model: &Model) -> Result<Equations, DeriveError> {
     let constraints = constraint_program(&mut k, &free)?;
     let ke = k.kinetic_energy()?;
     let pe = k.potential_energy()?;
+    crate::progress::report("constraint variants", 0, model.variants.len(), k.ar.len());
+    k.ar.check_size()?;
     let variants = variant_programs(&mut k, &free, &outputs)?;
     let layout = Layout {
         model: model.name.clone(),

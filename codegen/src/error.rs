@@ -35,6 +35,11 @@ pub enum DeriveError {
         /// The constraint.
         constraint: String,
     },
+    /// The equations outgrew the memory bound ([`crate::expr::MAX_NODES`]).
+    TooLarge {
+        /// Expression nodes built when the derivation stopped.
+        nodes: usize,
+    },
 }
 
 impl fmt::Display for DeriveError {
@@ -55,6 +60,11 @@ impl fmt::Display for DeriveError {
             DeriveError::NonlinearConstraint { constraint } => {
                 write!(f, "constraint `{constraint}` is not linear in the speeds")
             }
+            DeriveError::TooLarge { nodes } => write!(
+                f,
+                "the equations outgrew the derivation's memory bound ({nodes} expression nodes, the limit is {}); split the model or reduce its size",
+                crate::expr::MAX_NODES
+            ),
         }
     }
 }

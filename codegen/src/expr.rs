@@ -182,6 +182,11 @@ fn bits(v: f64) -> u64 {
     if v == 0.0 { 0 } else if v.is_nan() { f64::NAN.to_bits() } else { v.to_bits() }
 }
 
+/// The most expression nodes a derivation may build (about 4 GB with the
+/// hash-consing map): golfer6 needs well under a million, a 64-segment chain
+/// a few million.
+pub const MAX_NODES: usize = 40_000_000;
+
 /// The arena of interned nodes.
 pub struct Arena {
     nodes: Vec<Node>,
@@ -223,6 +228,15 @@ impl Arena {
     /// Number of nodes.
     pub fn len(&self) -> usize {
         self.nodes.len()
+    }
+
+    /// Fails when the arena holds more than [`MAX_NODES`] nodes: a model
+    /// that large would exhaust memory before its equations are done.
+    pub fn check_size(&self) -> Result<(), crate::DeriveError> {
+        if self.nodes.len() > MAX_NODES {
+            return Err(crate::DeriveError::TooLarge { nodes: self.nodes.len() });
+        }
+        Ok(())
     }
 
     /// Whether the arena holds only the constants it starts with.

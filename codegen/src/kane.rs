@@ -65,6 +65,8 @@ pub fn free_equations(k: &mut Kin<'_>) -> Result<FreeEquations, DeriveError> {
     let mut moving: Vec<Moving> = Vec::new();
     let mut cm_of: Vec<Option<usize>> = vec![None; m.points.len()];
     for b in 0..m.bodies.len() {
+        crate::progress::report("Kane's equations: kinematics of body", b, m.bodies.len(), k.ar.len());
+        k.ar.check_size()?;
         let body = &m.bodies[b];
         let f = body.frame;
         let mass = k.scalar(&body.mass)?;
@@ -177,6 +179,8 @@ pub fn free_equations(k: &mut Kin<'_>) -> Result<FreeEquations, DeriveError> {
     let nr = real.len();
     let mut mass = vec![vec![k.ar.zero(); nr]; nr];
     for i in 0..nr {
+        crate::progress::report("Kane's equations: mass-matrix row", i, nr, k.ar.len());
+        k.ar.check_size()?;
         for j in i..nr {
             let (r, s) = (real[i] as usize, real[j] as usize);
             let mut parts = Vec::new();

@@ -11,6 +11,7 @@ pub mod expr;
 pub mod kane;
 pub mod kin;
 pub mod program;
+pub mod progress;
 pub mod variants;
 pub mod vector;
 pub mod equations;

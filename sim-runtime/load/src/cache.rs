@@ -181,13 +181,38 @@ pub(crate) fn compiled_from_other_text(cache: &Path, model: &Path, source_hash: 
 /// `name = value` lines.
 struct Manifest(Vec<(String, String)>);
 
+/// A manifest value on one line: backslash, newline and carriage return
+/// escaped.
+fn escape_value(v: &str) -> String {
+    v.replace('\\', "\\\\").replace('\n', "\\n").replace('\r', "\\r")
+}
+
+/// The inverse of [`escape_value`].
+fn unescape_value(v: &str) -> String {
+    let mut out = String::with_capacity(v.len());
+    let mut chars = v.chars();
+    while let Some(c) = chars.next() {
+        if c != '\\' {
+            out.push(c);
+            continue;
+        }
+        match chars.next() {
+            Some('n') => out.push('\n'),
+            Some('r') => out.push('\r'),
+            Some(other) => out.push(other),
+            None => out.push('\\'),
+        }
+    }
+    out
+}
+
 impl Manifest {
     fn parse(text: &str) -> Manifest {
         Manifest(
             text.lines()
                 .filter(|l| !l.starts_with('#'))
                 .filter_map(|l| l.split_once(" = "))
-                .map(|(k, v)| (k.trim().to_string(), v.to_string()))
+                .map(|(k, v)| (k.trim().to_string(), unescape_value(v)))
                 .collect(),
         )
     }
@@ -204,7 +229,8 @@ impl Manifest {
     fn render(&self, title: &str) -> String {
         let mut s = format!("# {title}\n");
         for (k, v) in &self.0 {
-            s.push_str(&format!("{k} = {v}\n"));
+            // One line each: a newline in a value (a path) must not start another key.
+            s.push_str(&format!("{k} = {}\n", escape_value(v)));
         }
         s
     }
@@ -409,8 +435,8 @@ pub(crate) fn build_entry(cache: &Path, rustc: &Rustc, req: &BuildRequest<'_>, p
     let entry_name = dest.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     if progress {
         match &req.replacing {
-            None => eprintln!("compiling {} (first use; cached as {entry_name}) ...", req.name),
-            Some(r) => eprintln!("compiling {} (cached entry unusable: {}; cached as {entry_name}) ...", req.name, r.reason),
+            None => note!("compiling {} (first use; cached as {entry_name}) ...", req.name),
+            Some(r) => note!("compiling {} (cached entry unusable: {}; cached as {entry_name}) ...", req.name, r.reason),
         }
     }
     std::fs::create_dir_all(cache).map_err(|e| LoadError::io(cache, e))?;
@@ -446,7 +472,23 @@ pub(crate) fn build_entry(cache: &Path, rustc: &Rustc, req: &BuildRequest<'_>, p
     let mut entry = read_entry(&dest, req.key, req.source_hash).map_err(|reason| LoadError::BadEntry { dir: dest.clone(), reason })?;
     entry.built_now = true;
     if progress {
-        eprintln!("compiled {} in {:.1} s", req.name, start.elapsed().as_secs_f64());
+        note!("compiled {} in {:.1} s", req.name, start.elapsed().as_secs_f64());
     }
     Ok(entry)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_path_with_a_newline_cannot_forge_a_manifest_line() {
+        let forged = "/tmp/a\nkey = forged\\\r";
+        let m = Manifest(vec![("model".into(), forged.into()), ("key".into(), "real".into())]);
+        let text = m.render("a test");
+        assert_eq!(text.lines().count(), 3, "{text}");
+        let back = Manifest::parse(&text);
+        assert_eq!(back.get("model").unwrap(), forged);
+        assert_eq!(back.get("key").unwrap(), "real");
+    }
 }

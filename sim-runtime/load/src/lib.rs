@@ -101,6 +101,15 @@
 //! must be as trusted as the user's own files (it is under their home by
 //! default).
 
+/// A progress line on standard error; a failure there is ignored (nobody is
+/// left to tell, and the command's result does not depend on it).
+macro_rules! note {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($t)*);
+    }};
+}
+
 mod cache;
 mod compile;
 mod dylib;
@@ -328,7 +337,7 @@ impl Prepared<'_> {
         let cache = cache_dir(options)?;
         if !cache::any_entry_for(&cache, self.source_hash) {
             if options.progress && cache::compiled_from_other_text(&cache, self.path, self.source_hash) {
-                eprintln!(
+                note!(
                     "note: {} has changed since it was compiled: running it interpreted (`gsim compile {}` compiles the new text)",
                     self.path.display(),
                     self.path.display()
@@ -358,7 +367,7 @@ impl Prepared<'_> {
             Ok(found) => Some(found),
             Err(why) => {
                 if options.progress && dir.exists() {
-                    eprintln!("not using the compiled {} in {}: {why}", self.name(), dir.display());
+                    note!("not using the compiled {} in {}: {why}", self.name(), dir.display());
                 }
                 None
             }
