@@ -40,7 +40,7 @@ pub enum ControlError {
     #[error("missing control `{0}`")]
     Missing(String),
     /// A value that cannot be a control time.
-    #[error("control `{name}` must be {what}, not {value}")]
+    #[error("control `{name}` must be {what}, not {}", seconds(*value))]
     Value {
         /// The control.
         name: String,
@@ -52,6 +52,34 @@ pub enum ControlError {
     /// Every control is fixed.
     #[error("every control is fixed: nothing to search")]
     NothingFree,
+    /// A value outside the control's search bounds.
+    #[error("control `{name}` = {} s is outside its bounds [{lower}, {upper}] s", seconds(*value))]
+    OutOfBounds {
+        /// The control.
+        name: String,
+        /// What it was.
+        value: f64,
+        /// Its lower bound.
+        lower: f64,
+        /// Its upper bound.
+        upper: f64,
+    },
+    /// A start that gives a fixed control another value than the scenario.
+    #[error("control `{name}` is fixed at {fixed} s, but the start gives {} s", seconds(*value))]
+    NotFixedValue {
+        /// The control.
+        name: String,
+        /// What it was.
+        value: f64,
+        /// Its fixed value.
+        fixed: f64,
+    },
+}
+
+/// A time as messages write it: plainly, or in exponent form when plain
+/// digits would fill the screen (an onset of 1e300 s).
+fn seconds(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs()) { format!("{v:e}") } else { format!("{v}") }
 }
 
 /// A control vector from named values; every control must be given, each a
@@ -83,6 +111,10 @@ pub struct SearchSpace {
     free: Vec<usize>,
     lower: Vec<f64>,
     upper: Vec<f64>,
+    /// Every control's name and the bounds its name or kind gives (a fixed
+    /// control's too), for checking given controls.
+    names: Vec<String>,
+    ranges: Vec<[f64; 2]>,
 }
 
 impl SearchSpace {
@@ -111,14 +143,16 @@ impl SearchSpace {
                 return Err(ControlError::Value { name: k.clone(), what: "a fixed time ≥ 0 s", value: *v });
             }
         }
-        let mut space = SearchSpace { template: Vec::new(), free: Vec::new(), lower: Vec::new(), upper: Vec::new() };
+        let mut space =
+            SearchSpace { template: Vec::new(), free: Vec::new(), lower: Vec::new(), upper: Vec::new(), names: names.clone(), ranges: Vec::new() };
         for (i, n) in names.iter().enumerate() {
+            let kind = if n.ends_with(".duration") { "duration" } else { "onset" };
+            let [l, h] = bounds.get(n).or_else(|| bounds.get(kind)).copied().unwrap_or([0.0, default_upper]);
+            space.ranges.push([l, h]);
             if let Some(&v) = fixed.get(n) {
                 space.template.push(v);
                 continue;
             }
-            let kind = if n.ends_with(".duration") { "duration" } else { "onset" };
-            let [l, h] = bounds.get(n).or_else(|| bounds.get(kind)).copied().unwrap_or([0.0, default_upper]);
             if !(l.is_finite() && h.is_finite() && l < h) {
                 return Err(ControlError::Value { name: n.clone(), what: "bounded by finite [lower, upper] with lower < upper", value: if l.is_finite() { h } else { l } });
             }
@@ -138,6 +172,12 @@ impl SearchSpace {
         self.free.len()
     }
 
+    /// Whether the control `name` is searched (not fixed, and one of the
+    /// model's).
+    pub fn is_free(&self, name: &str) -> bool {
+        self.names.iter().position(|n| n == name).is_some_and(|i| self.free.contains(&i))
+    }
+
     /// Lower and upper bounds of the free controls.
     pub fn bounds(&self) -> (&[f64], &[f64]) {
         (&self.lower, &self.upper)
@@ -151,6 +191,38 @@ impl SearchSpace {
             full[i] = v;
         }
         full
+    }
+
+    /// Checks controls to be simulated: each within the bounds its name or
+    /// kind has in the search (a fixed control may also hold its fixed
+    /// value), so that a typo such as an onset of 1e300 s is an error, not a
+    /// generator that silently never fires.
+    pub fn check_within(&self, full: &[f64]) -> Result<(), ControlError> {
+        for (i, (&v, &[lower, upper])) in full.iter().zip(&self.ranges).enumerate() {
+            let fixed_value = !self.free.contains(&i) && v == self.template[i];
+            if !fixed_value && !(lower..=upper).contains(&v) {
+                return Err(ControlError::OutOfBounds { name: self.names[i].clone(), value: v, lower, upper });
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks the start of a search: free controls within their bounds
+    /// (never clamped: a start outside them is a mistake to report), fixed
+    /// ones at their fixed values.
+    pub fn check_start(&self, full: &[f64]) -> Result<(), ControlError> {
+        for (i, &v) in full.iter().enumerate() {
+            match self.free.iter().position(|&f| f == i) {
+                Some(k) if !(self.lower[k]..=self.upper[k]).contains(&v) => {
+                    return Err(ControlError::OutOfBounds { name: self.names[i].clone(), value: v, lower: self.lower[k], upper: self.upper[k] });
+                }
+                None if v != self.template[i] => {
+                    return Err(ControlError::NotFixedValue { name: self.names[i].clone(), value: v, fixed: self.template[i] });
+                }
+                _ => {}
+            }
+        }
+        Ok(())
     }
 
     /// The free controls of a full control vector (the fixed ones dropped).

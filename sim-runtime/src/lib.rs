@@ -9,6 +9,7 @@ pub mod constraints;
 pub mod controls;
 pub mod drive;
 pub mod eval;
+pub mod files;
 pub mod integrate;
 pub mod muscle;
 pub mod optimize;

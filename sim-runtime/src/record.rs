@@ -89,6 +89,11 @@ fn io(path: &Path, e: impl std::fmt::Display) -> WriteError {
 /// Writes the time series: `t`, `variant`, coordinates, speeds, inputs as
 /// applied (muscle or holding torques), reactions, outputs.
 pub fn write_csv(path: &Path, info: &ModelInfo, rows: &[Row]) -> Result<(), WriteError> {
+    // Written whole into a temporary file, then renamed over the old one.
+    crate::files::replace_with(path, |tmp| write_csv_to(tmp, info, rows).map_err(|e| std::io::Error::other(e.message))).map_err(|e| io(path, e))
+}
+
+fn write_csv_to(path: &Path, info: &ModelInfo, rows: &[Row]) -> Result<(), WriteError> {
     let mut w = csv::Writer::from_path(path).map_err(|e| io(path, e))?;
     let u = &info.units;
     let mut header = vec!["t [s]".to_string(), "variant".to_string()];

@@ -65,6 +65,7 @@ impl State {
     /// Reads STATE JSON text against a model; `file` names it in errors.
     pub fn parse(text: &str, file: &str, info: &ModelInfo) -> Result<State, StateError> {
         let err = |problems: Vec<String>| StateError { file: file.to_string(), problems };
+        crate::files::check_unique_keys(text).map_err(|e| err(vec![format!("not a STATE JSON file: {e}")]))?;
         let s: StateFile = serde_json::from_str(text).map_err(|e| err(vec![format!("not a STATE JSON file: {e}")]))?;
         let mut x = State::initial(info).x;
         let nq = info.coordinates.len();
@@ -101,7 +102,8 @@ impl State {
     /// Reads a STATE JSON file against a model.
     pub fn read(path: &std::path::Path, info: &ModelInfo) -> Result<State, StateError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| StateError { file: file.clone(), problems: vec![format!("cannot read it: {e}")] })?;
+        let text = crate::files::read_text(path, crate::files::MAX_INPUT_BYTES)
+            .map_err(|e| StateError { file: file.clone(), problems: vec![format!("cannot read it: {e}")] })?;
         State::parse(&text, &file, info)
     }
 

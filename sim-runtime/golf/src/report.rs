@@ -133,10 +133,13 @@ where
 }
 
 fn write_plot(dir: &Path, stem: &str, p: &Plot<'_>) -> Result<(), ReportError> {
+    // Each drawn into a temporary file, then renamed over the old one.
     let png = dir.join(format!("{stem}.png"));
-    draw(BitMapBackend::new(&png, (960, 600)).into_drawing_area(), p).map_err(|e| io(&png, e))?;
+    sim_runtime::files::replace_with(&png, |tmp| draw(BitMapBackend::new(tmp, (960, 600)).into_drawing_area(), p).map_err(std::io::Error::other))
+        .map_err(|e| io(&png, e))?;
     let svg = dir.join(format!("{stem}.svg"));
-    draw(SVGBackend::new(&svg, (960, 600)).into_drawing_area(), p).map_err(|e| io(&svg, e))?;
+    sim_runtime::files::replace_with(&svg, |tmp| draw(SVGBackend::new(tmp, (960, 600)).into_drawing_area(), p).map_err(std::io::Error::other))
+        .map_err(|e| io(&svg, e))?;
     Ok(())
 }
 

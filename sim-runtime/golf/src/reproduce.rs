@@ -254,7 +254,7 @@ fn not_applicable(report: &mut String, title: &str, why: &str) {
 
 fn write(dir: &Path, name: &str, text: &str) -> Result<(), StudyError> {
     let path = dir.join(name);
-    std::fs::write(&path, text).map_err(|e| StudyError::io("write", &path, e))
+    sim_runtime::files::write_atomic(&path, text.as_bytes()).map_err(|e| StudyError::io("write", &path, e))
 }
 
 fn table_3_1_2_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(), StudyError> {

@@ -250,7 +250,7 @@ pub enum ScenarioError {
         /// The file.
         path: String,
         /// Why.
-        source: std::io::Error,
+        source: sim_runtime::files::ReadError,
     },
     /// The file is not a valid scenario.
     #[error("{path}: not a valid scenario: {message}")]
@@ -307,12 +307,13 @@ impl Scenario {
     /// Reads a scenario file.
     pub fn read(path: &std::path::Path) -> Result<Scenario, ScenarioError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io { path: p.clone(), source })?;
+        let text = read_scenario_text(path)?;
         Scenario::parse(&text, &p)
     }
 
     /// A scenario from its JSON text; `path` names it in errors.
     pub fn parse(text: &str, path: &str) -> Result<Scenario, ScenarioError> {
+        sim_runtime::files::check_unique_keys(text).map_err(|message| ScenarioError::Format { path: path.to_string(), message })?;
         serde_json::from_str(text).map_err(|e| ScenarioError::Format { path: path.to_string(), message: e.to_string() })
     }
 
@@ -668,7 +669,11 @@ impl Scenario {
         let format = |path: &str, message: String| ScenarioError::Format { path: path.to_string(), message };
         let mut sources = vec![ScenarioSource { label: label.to_string(), text: text.to_string() }];
         let mut patches: Vec<serde_json::Value> = Vec::new();
-        let mut current: serde_json::Value = serde_json::from_str(text).map_err(|e| format(label, e.to_string()))?;
+        let parse = |text: &str, label: &str| -> Result<serde_json::Value, ScenarioError> {
+            sim_runtime::files::check_unique_keys(text).map_err(|m| format(label, m))?;
+            serde_json::from_str(text).map_err(|e| format(label, e.to_string()))
+        };
+        let mut current = parse(text, label)?;
         loop {
             let base = match current.as_object_mut().and_then(|o| o.remove("extends")) {
                 None => break,
@@ -680,7 +685,7 @@ impl Scenario {
             }
             let path = dir.join(&base);
             let (base_label, base_text) = if path.is_file() {
-                let t = std::fs::read_to_string(&path).map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })?;
+                let t = read_scenario_text(&path)?;
                 (path.display().to_string(), t)
             } else if base == "golfer6.swing.json" || base == "models/golfer6.swing.json" {
                 ("models/golfer6.swing.json".to_string(), models::GOLFER6_SWING.to_string())
@@ -691,7 +696,7 @@ impl Scenario {
                 ));
             };
             patches.push(current);
-            current = serde_json::from_str(&base_text).map_err(|e| format(&base_label, e.to_string()))?;
+            current = parse(&base_text, &base_label)?;
             sources.push(ScenarioSource { label: base_label, text: base_text });
         }
         for patch in patches.into_iter().rev() {
@@ -700,6 +705,12 @@ impl Scenario {
         let scenario = serde_json::from_value(current).map_err(|e| format(label, e.to_string()))?;
         Ok((scenario, sources))
     }
+}
+
+/// The text of a scenario file (a bounded regular file).
+pub fn read_scenario_text(path: &std::path::Path) -> Result<String, ScenarioError> {
+    sim_runtime::files::read_text(path, sim_runtime::files::MAX_INPUT_BYTES)
+        .map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })
 }
 
 /// One text a scenario came from, for locating its problems.

@@ -12,9 +12,11 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 use sim_runtime::drive::DriveOptions;
 use sim_runtime::optimize::{
-    Bounds, Cmaes, CmaesConfig, GaConfig, GeneticAlgorithm, Optimizer, Progress, Report, RestartRegime, Runner,
+    Bounds, Cmaes, CmaesConfig, GaConfig, GeneticAlgorithm, OptimizeError, Optimizer, Progress, Report, RestartRegime, Runner, StopReason,
 };
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 
 /// The search methods.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -66,6 +68,10 @@ pub struct SearchConfig {
     /// Start CMA-ES at these (full) controls with a step of [`START_SIGMA`]
     /// of each range: a local refinement; restarts still sample the box.
     pub start: Option<Vec<f64>>,
+    /// Raised (by a SIGINT handler) to stop after the generation in hand,
+    /// its checkpoint written: the report's stop reason is then
+    /// [`StopReason::Interrupted`](sim_runtime::optimize::StopReason::Interrupted).
+    pub interrupt: Option<Arc<AtomicBool>>,
 }
 
 /// The best controls found and what they score.
@@ -100,6 +106,12 @@ pub fn search(setup: &Setup, config: &SearchConfig, progress: Option<&mut dyn Fn
     if config.start.is_some() && config.resume {
         return Err(StudyError::Search("a start and a resume exclude each other: a resumed run continues from its checkpoint".into()));
     }
+    if let Some(x) = &config.start {
+        space.check_start(x).map_err(|source| StudyError::Controls { origin: "the start".into(), source })?;
+    }
+    if config.budget == Some(0) {
+        return Err(StudyError::Search("a budget of 0 simulations runs no search: give a budget of at least 1".into()));
+    }
     let start = config.start.as_ref().map(|x| space.restrict(x));
     let seed = config.seed;
     let ga = || {
@@ -113,7 +125,8 @@ pub fn search(setup: &Setup, config: &SearchConfig, progress: Option<&mut dyn Fn
     let cmaes = || {
         let mut c = CmaesConfig::in_bounds(bounds.clone()).map_err(|e| StudyError::Search(e.to_string()))?;
         if let Some(x0) = &start {
-            c.mean = x0.iter().zip(lo.iter().zip(hi)).map(|(x, (l, h))| x.clamp(*l, *h)).collect();
+            // Inside the bounds: `check_start` refused anything else.
+            c.mean = x0.clone();
             c.sigma = lo.iter().zip(hi).map(|(l, h)| START_SIGMA * (h - l)).collect();
             c.tol_x = 1e-11 * c.sigma.iter().copied().fold(0.0, f64::max);
         }
@@ -125,11 +138,22 @@ pub fn search(setup: &Setup, config: &SearchConfig, progress: Option<&mut dyn Fn
         Cmaes::new(c, seed).map_err(|e| StudyError::Search(e.to_string()))
     };
     let score = |c: &[f64]| objective.evaluate(&space.expand(c), &DriveOptions::default()).ok().map(|e| e.objective);
+    let identity = run_identity(setup, config, &space);
     let (report, seed) = match config.method {
-        SearchMethod::Ga => run(ga, config, &score, progress)?,
-        SearchMethod::Cmaes => run(cmaes, config, &score, progress)?,
+        SearchMethod::Ga => run(ga, config, &identity, &score, progress)?,
+        SearchMethod::Cmaes => run(cmaes, config, &identity, &score, progress)?,
     };
-    let best = report.best.clone().ok_or_else(|| StudyError::Search("every simulation of the search failed".into()))?;
+    if report.evaluations == 0 {
+        return Err(StudyError::Search(match report.stop_reason {
+            StopReason::MaxEvaluations => format!(
+                "the budget ({} simulations) does not cover one generation of the search: give a larger budget",
+                config.budget.map_or_else(|| "the resumed run's".to_string(), |b| b.to_string())
+            ),
+            StopReason::Interrupted => "interrupted before any simulation ended".to_string(),
+            ref other => format!("the search stopped before any simulation ({other:?})"),
+        }));
+    }
+    let best = report.best.clone().ok_or_else(|| StudyError::Search(format!("every simulation of the search failed ({} of {})", report.failures, report.evaluations)))?;
     let controls = space.expand(&best.x);
     let e = objective
         .evaluate(&controls, &DriveOptions::default())
@@ -137,10 +161,39 @@ pub fn search(setup: &Setup, config: &SearchConfig, progress: Option<&mut dyn Fn
     Ok(Found { controls, objective: e.objective, speed: e.speed, evaluations: report.evaluations, seed, report })
 }
 
+/// What a search optimises, recorded in its checkpoints so that a resume
+/// with other options (another golfer, club, method, seed, an edited model
+/// or scenario) is refused instead of continuing a different search.
+fn run_identity(setup: &Setup, config: &SearchConfig, space: &sim_runtime::controls::SearchSpace) -> serde_json::Value {
+    let names = sim_runtime::controls::control_names(setup.info());
+    let (lo, hi) = space.bounds();
+    let free: Vec<&String> = names.iter().filter(|n| space.is_free(n)).collect();
+    let scenario = serde_json::to_string(&*setup.scenario).expect("a scenario serializes");
+    let initial = setup.initial.as_ref().map(|y| y.iter().map(|v| format!("{v:e}")).collect::<Vec<_>>().join(","));
+    serde_json::json!({
+        "method": config.method.name(),
+        "seed": config.seed,
+        "golfer": setup.golfer,
+        "club": setup.club,
+        "model_hash": format!("{:016x}", setup.model.source_hash),
+        "scenario_hash": format!("{:016x}", fnv1a(scenario.as_bytes())),
+        "initial_state_hash": initial.map(|s| format!("{:016x}", fnv1a(s.as_bytes()))),
+        "free_controls": free,
+        "lower": lo,
+        "upper": hi,
+    })
+}
+
+/// FNV-1a, 64 bits: a hash that, unlike std's, is the same on every build.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+}
+
 /// Runs one optimiser type to its budget, from scratch or from a checkpoint.
 fn run<O>(
     fresh: impl FnOnce() -> Result<O, StudyError>,
     config: &SearchConfig,
+    identity: &serde_json::Value,
     score: &(dyn Fn(&[f64]) -> Option<f64> + Sync),
     progress: Option<&mut dyn FnMut(&Progress)>,
 ) -> Result<(Report, u64), StudyError>
@@ -149,9 +202,9 @@ where
 {
     let mut runner: Runner<'_, O> = if config.resume {
         let path: &Path = config.checkpoint.as_deref().ok_or_else(|| StudyError::Search("a resume needs the checkpoint of the run".into()))?;
-        Runner::resume(path).map_err(|e| StudyError::Search(format!("cannot resume: {e}")))?
+        Runner::resume_checked(path, identity).map_err(|e| StudyError::Search(resume_error(&e, config.method)))?
     } else {
-        let mut r = Runner::new(fresh()?);
+        let mut r = Runner::new(fresh()?).with_identity(identity.clone());
         if let Some(p) = &config.checkpoint {
             r = r.with_checkpoint(p);
         }
@@ -166,9 +219,26 @@ where
     if let Some(p) = progress {
         runner = runner.with_progress(p);
     }
+    if let Some(flag) = &config.interrupt {
+        runner = runner.with_interrupt(flag.clone());
+    }
     let seed = runner.optimizer().seed();
     let report = runner.run(|c: &[f64]| score(c)).map_err(|e| StudyError::Search(e.to_string()))?;
     Ok((report, seed))
+}
+
+/// Why a run cannot be resumed, with the hint that fits the failure.
+fn resume_error(e: &OptimizeError, method: SearchMethod) -> String {
+    let hint = match e {
+        OptimizeError::Json { .. } => format!(
+            " (it is not a checkpoint of a {} search: was the run started with another --method?)",
+            method.name()
+        ),
+        OptimizeError::Mismatch { .. } => " (resume with the options the run was started with, or start afresh with --force)".to_string(),
+        OptimizeError::Invalid { .. } | OptimizeError::Format { .. } => " (the file was edited or damaged; start afresh with --force)".to_string(),
+        OptimizeError::Io { .. } => String::new(),
+    };
+    format!("cannot resume: {e}{hint}")
 }
 
 /// Optimisers that say their seed.
@@ -207,14 +277,15 @@ pub fn opt_json(setup: &Setup, method: SearchMethod, found: &Found, wall_s: f64)
 /// history (`history.csv`) and its plot (`history.png`, `history.svg`).
 pub fn write_outputs(dir: &Path, opt: &serde_json::Value, report: &Report) -> Result<(), StudyError> {
     let path = dir.join("controls.json");
-    std::fs::write(&path, serde_json::to_string_pretty(opt).expect("serializes") + "\n").map_err(|e| StudyError::io("write", &path, e))?;
+    sim_runtime::files::write_atomic(&path, (serde_json::to_string_pretty(opt).expect("serializes") + "\n").as_bytes())
+        .map_err(|e| StudyError::io("write", &path, e))?;
     let path = dir.join("history.csv");
     let mut text = String::from("generation,evaluations,failures,best,best_so_far\n");
     let cell = |v: Option<f64>| v.map_or_else(String::new, |v| format!("{v}"));
     for h in &report.history {
         text.push_str(&format!("{},{},{},{},{}\n", h.generation, h.evaluations, h.failures, cell(h.best), cell(h.best_so_far)));
     }
-    std::fs::write(&path, text).map_err(|e| StudyError::io("write", &path, e))?;
+    sim_runtime::files::write_atomic(&path, text.as_bytes()).map_err(|e| StudyError::io("write", &path, e))?;
     let series = |f: fn(&sim_runtime::optimize::GenerationRecord) -> Option<f64>| -> Vec<(f64, f64)> {
         report.history.iter().filter_map(|h| f(h).filter(|v| v.is_finite()).map(|v| (h.evaluations as f64, v))).collect()
     };

@@ -140,7 +140,7 @@ impl Study {
     /// The scenario in `file`, checked against the models it names: every
     /// problem is a located error.
     pub fn open(file: &Path, load: &LoadOptions) -> Result<Study, StudyError> {
-        let text = std::fs::read_to_string(file).map_err(|source| ScenarioError::Io { path: file.display().to_string(), source })?;
+        let text = crate::scenario::read_scenario_text(file)?;
         let dir = file.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf);
         let (scenario, sources) = Scenario::parse_extending(&text, &file.display().to_string(), &dir)?;
         Study::new(scenario, sources, Some(file.to_path_buf()), dir, load)
@@ -307,12 +307,17 @@ impl Setup {
     /// Controls from a file: an object of control name to seconds, or OPT
     /// JSON (its `controls`).
     pub fn controls_from_file(&self, file: &Path) -> Result<Vec<f64>, StudyError> {
-        let text = std::fs::read_to_string(file).map_err(|e| StudyError::io("read", file, e))?;
+        let text = sim_runtime::files::read_text(file, sim_runtime::files::MAX_INPUT_BYTES).map_err(|e| StudyError::io("read", file, e))?;
+        sim_runtime::files::check_unique_keys(&text).map_err(|e| StudyError::io("read", file, e))?;
         let v: Value = serde_json::from_str(&text).map_err(|e| StudyError::io("read", file, e))?;
         let obj = v.get("controls").unwrap_or(&v);
         let named: BTreeMap<String, f64> = serde_json::from_value(obj.clone())
             .map_err(|e| StudyError::io("read", file, format!("controls must be an object of name to seconds: {e}")))?;
-        self.named_controls(&named, &file.display().to_string())
+        let origin = file.display().to_string();
+        let controls = self.named_controls(&named, &origin)?;
+        let space = self.scenario.search_space(self.info()).map_err(|source| StudyError::Controls { origin: "the scenario".into(), source })?;
+        space.check_within(&controls).map_err(|source| StudyError::Controls { origin, source })?;
+        Ok(controls)
     }
 
     fn named_controls(&self, named: &BTreeMap<String, f64>, origin: &str) -> Result<Vec<f64>, StudyError> {
