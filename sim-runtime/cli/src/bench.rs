@@ -103,10 +103,10 @@ pub(crate) fn run(scenario: &crate::ScenarioArg, json: bool) -> Result<(), Repor
         for (k, v) in &results {
             m.insert(k.clone(), json!(v));
         }
-        println!("{}", serde_json::to_string_pretty(&Value::Object(m)).expect("serializes"));
+        outln!("{}", serde_json::to_string_pretty(&Value::Object(m)).expect("serializes"));
     } else {
         for (k, v) in &results {
-            println!("{k:28} {v:>12.1}");
+            outln!("{k:28} {v:>12.1}");
         }
     }
     Ok(())

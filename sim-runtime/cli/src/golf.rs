@@ -9,12 +9,14 @@ use serde_json::{Map, Value, json};
 use sim_runtime::controls::control_names;
 use sim_runtime::drive::Method;
 use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// Writes `value` as pretty JSON into `dir/name`.
 fn write_json(dir: &Path, name: &str, value: &Value) -> Result<(), Reported> {
     let path = dir.join(name);
-    std::fs::write(&path, serde_json::to_string_pretty(value).expect("serializes") + "\n")
+    sim_runtime::files::write_atomic(&path, (serde_json::to_string_pretty(value).expect("serializes") + "\n").as_bytes())
         .map_err(|e| Reported::from(StudyError::io("write", &path, e)))
 }
 
@@ -37,30 +39,30 @@ pub(crate) fn swing(who: &Who, controls_file: Option<&Path>, out: Option<&Path>,
         write_json(dir, "controls.json", &json!({ "controls": s.controls_json(&controls) }))?;
     }
     if json {
-        println!("{}", serde_json::to_string_pretty(&sj).expect("serializes"));
+        outln!("{}", serde_json::to_string_pretty(&sj).expect("serializes"));
     } else {
-        print_summary(&s, &sim, out);
+        print_summary(&s, &sim, out)?;
     }
     Ok(())
 }
 
-fn print_summary(s: &Setup, sim: &Simulated, out: Option<&Path>) {
+fn print_summary(s: &Setup, sim: &Simulated, out: Option<&Path>) -> Result<(), Reported> {
     let (m, e) = (&sim.metrics, &sim.eval);
-    println!("golfer {} with club {}: impact at {:.4} s ({})", s.golfer, s.club, m.impact_time, s.model.backend.name());
-    println!("  clubhead speed      {:8.2} m/s   (objective {:.2}, penalty {:.3})", m.clubhead_speed, e.objective, e.penalty);
+    outln!("golfer {} with club {}: impact at {:.4} s ({})", s.golfer, s.club, m.impact_time, s.model.backend.name());
+    outln!("  clubhead speed      {:8.2} m/s   (objective {:.2}, penalty {:.3})", m.clubhead_speed, e.objective, e.penalty);
     for (p, v) in s.scenario.penalties.iter().zip(&e.parts).filter(|(_, v)| **v != 0.0) {
-        println!("    penalty {:20} {v:.3}", p.name);
+        outln!("    penalty {:20} {v:.3}", p.name);
     }
     // A value to `digits`, or a dash for a metric the scenario does not measure.
     let f = |v: Option<f64>, digits: usize| v.map_or_else(|| "—".to_string(), |v| format!("{v:.digits$}"));
     if m.kick_velocity.is_some() {
-        println!("  kick velocity       {:>8} m/s   (max {})", f(m.kick_velocity, 2), f(m.max_kick_velocity, 2));
+        outln!("  kick velocity       {:>8} m/s   (max {})", f(m.kick_velocity, 2), f(m.max_kick_velocity, 2));
     }
     if m.lead_cm.is_some() {
-        println!("  lead                {:>8} cm    (max {}, max lag {})", f(m.lead_cm, 2), f(m.max_lead_cm, 2), f(m.max_lag_cm, 2));
+        outln!("  lead                {:>8} cm    (max {}, max lag {})", f(m.lead_cm, 2), f(m.max_lead_cm, 2), f(m.max_lag_cm, 2));
     }
     if m.toe_down_cm.is_some() {
-        println!(
+        outln!(
             "  toe-up/down         {:>8} cm    (max toe-down {}; max toe-up {} at {} s)",
             f(m.toe_down_cm, 2),
             f(m.max_toe_down_cm, 2),
@@ -69,10 +71,10 @@ fn print_summary(s: &Setup, sim: &Simulated, out: Option<&Path>) {
         );
     }
     if m.dynamic_loft_deg.is_some() || m.dynamic_close_deg.is_some() {
-        println!("  dynamic loft        {:>8} deg   dynamic close {} deg", f(m.dynamic_loft_deg, 2), f(m.dynamic_close_deg, 2));
+        outln!("  dynamic loft        {:>8} deg   dynamic close {} deg", f(m.dynamic_loft_deg, 2), f(m.dynamic_close_deg, 2));
     }
     if m.face_elevation_deg.is_some() || m.miss_distance_cm.is_some() {
-        println!(
+        outln!(
             "  face                {:>8} deg elevation, {} deg closed; miss {} cm",
             f(m.face_elevation_deg, 2),
             f(m.face_deviation_deg, 2),
@@ -80,21 +82,22 @@ fn print_summary(s: &Setup, sim: &Simulated, out: Option<&Path>) {
         );
     }
     if m.swing_plane_deg.is_some() {
-        println!("  swing plane         {:>8} deg at impact (max {} at {} s)", f(m.swing_plane_deg, 1), f(m.max_swing_plane_deg, 1), f(m.time_to_max_swing_plane, 3));
+        outln!("  swing plane         {:>8} deg at impact (max {} at {} s)", f(m.swing_plane_deg, 1), f(m.max_swing_plane_deg, 1), f(m.time_to_max_swing_plane, 3));
     }
     if m.radial_force.is_some() {
-        println!("  radial grip force   {:>8} N at impact (max {} at {} s)", f(m.radial_force, 1), f(m.max_radial_force, 1), f(m.time_to_max_radial_force, 3));
+        outln!("  radial grip force   {:>8} N at impact (max {} at {} s)", f(m.radial_force, 1), f(m.max_radial_force, 1), f(m.time_to_max_radial_force, 3));
     }
     let phases: Vec<String> = m.phases.iter().map(|(v, t)| format!("{v}@{t:.3}")).collect();
-    println!("  variants            {}", phases.join(" -> "));
+    outln!("  variants            {}", phases.join(" -> "));
     let energy = m.energy_check.map_or_else(String::new, |e| format!(", energy check {e:.1e}"));
-    println!("  integration         {} steps, {} rhs evaluations{energy}", m.steps, m.rhs_evals);
+    outln!("  integration         {} steps, {} rhs evaluations{energy}", m.steps, m.rhs_evals);
     if !s.info().constraints.is_empty() {
-        println!("  constraints         largest residual {:.1e} over the swing", m.constraint_residual);
+        outln!("  constraints         largest residual {:.1e} over the swing", m.constraint_residual);
     }
     if let Some(d) = out {
-        println!("  wrote {}/swing.csv, swing.json, controls.json and plots", d.display());
+        outln!("  wrote {}/swing.csv, swing.json, controls.json and plots", d.display());
     }
+    Ok(())
 }
 
 /// A progress bar on stderr for a search with a budget.
@@ -108,29 +111,94 @@ fn bar() -> ProgressBar {
     b
 }
 
+/// Where `gsim optimize` writes, and whether it continues or replaces what is there.
+pub(crate) struct OptimizeOutput<'a> {
+    /// `--out`.
+    pub(crate) dir: Option<&'a Path>,
+    /// `--resume`.
+    pub(crate) resume: bool,
+    /// `--force`.
+    pub(crate) force: bool,
+}
+
+/// The files `gsim optimize --out` writes.
+const OPTIMIZE_OUTPUTS: [&str; 5] = ["checkpoint.json", "controls.json", "history.csv", "history.png", "history.svg"];
+
+/// Prepares `--out` before any search: the folder exists, this run alone
+/// holds it, it takes files, and it does not hold an earlier run's results
+/// unless they are continued (`--resume`) or replaced (`--force`).
+fn prepare_out(out: &OptimizeOutput<'_>) -> Result<Option<sim_runtime::files::FolderLock>, Reported> {
+    let Some(dir) = out.dir else {
+        if out.resume {
+            return Err(Reported("error: --resume needs --out DIR, the folder of the run to resume".into()));
+        }
+        return Ok(None);
+    };
+    std::fs::create_dir_all(dir).map_err(|e| Reported::from(StudyError::io("create", dir, e)))?;
+    let lock = sim_runtime::files::FolderLock::acquire(dir).map_err(|e| Reported(format!("error: {e}")))?;
+    let checkpoint = dir.join("checkpoint.json");
+    if out.resume {
+        if !checkpoint.exists() {
+            return Err(Reported(format!("error: nothing to resume: {} does not exist (a run started with --out {} writes it after its first generation)", checkpoint.display(), dir.display())));
+        }
+    } else if !out.force {
+        let earlier: Vec<&str> = OPTIMIZE_OUTPUTS.iter().copied().filter(|n| dir.join(n).exists()).collect();
+        if !earlier.is_empty() {
+            return Err(Reported(format!(
+                "error: {} holds an earlier run ({}): continue it with --resume, replace it with --force, or choose another --out",
+                dir.display(),
+                earlier.join(", ")
+            )));
+        }
+    }
+    sim_runtime::files::check_writable(dir, &OPTIMIZE_OUTPUTS).map_err(|e| Reported::from(StudyError::io("write into", dir, e)))?;
+    Ok(Some(lock))
+}
+
+/// The first Ctrl-C raises the flag (the search ends after the generation in
+/// hand, its checkpoint written); a second one ends the process at once.
+fn interrupt_on_sigint() -> Option<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    let f = flag.clone();
+    let installed = ctrlc::set_handler(move || {
+        if f.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        errln!("\ninterrupted: finishing the generation in hand and writing the checkpoint (Ctrl-C again to stop at once)");
+    });
+    installed.ok().map(|()| flag)
+}
+
+/// The command line that continues an interrupted run.
+fn resume_command() -> String {
+    let mut args: Vec<String> = std::env::args().filter(|a| a != "--force").collect();
+    if !args.iter().any(|a| a == "--resume") {
+        args.push("--resume".into());
+    }
+    if let Some(first) = args.first_mut() {
+        *first = "gsim".into();
+    }
+    args.join(" ")
+}
+
 /// Runs `gsim optimize`.
-pub(crate) fn optimize(who: &Who, search_args: &Search, out: Option<&Path>, resume: bool, start: Option<&Path>, json: bool) -> Result<(), Reported> {
+pub(crate) fn optimize(who: &Who, search_args: &Search, out: &OptimizeOutput<'_>, start: Option<&Path>, json: bool) -> Result<(), Reported> {
     let t0 = Instant::now();
     let s = who.setup()?;
     let mut config: SearchConfig = search_args.config();
-    match (out, resume) {
-        (Some(dir), _) => {
-            std::fs::create_dir_all(dir).map_err(|e| Reported::from(StudyError::io("create", dir, e)))?;
-            config.checkpoint = Some(dir.join("checkpoint.json"));
-        }
-        (None, true) => return Err(Reported("error: --resume needs --out DIR, the folder of the run to resume".into())),
-        (None, false) => {}
+    if start.is_some() && config.method != gsim_golf::search::SearchMethod::Cmaes {
+        return Err(Reported("error: --start works with --method cmaes (the thesis's GA draws its initial genes)".into()));
     }
-    config.resume = resume;
+    if start.is_some() && out.resume {
+        return Err(Reported("error: --start and --resume exclude each other: a resumed run continues from its checkpoint".into()));
+    }
     if let Some(file) = start {
-        if config.method != gsim_golf::search::SearchMethod::Cmaes {
-            return Err(Reported("error: --start works with --method cmaes (the thesis's GA draws its initial genes)".into()));
-        }
-        if resume {
-            return Err(Reported("error: --start and --resume exclude each other: a resumed run continues from its checkpoint".into()));
-        }
         config.start = Some(s.controls_from_file(file)?);
     }
+    let _lock = prepare_out(out)?;
+    config.checkpoint = out.dir.map(|d| d.join("checkpoint.json"));
+    config.resume = out.resume;
+    config.interrupt = interrupt_on_sigint();
     let b = bar();
     let mut progress = |p: &sim_runtime::optimize::Progress| {
         if let Some(n) = p.max_evaluations {
@@ -143,15 +211,30 @@ pub(crate) fn optimize(who: &Who, search_args: &Search, out: Option<&Path>, resu
     };
     let found = search(&s, &config, Some(&mut progress))?;
     b.finish_and_clear();
+    if found.report.stop_reason == sim_runtime::optimize::StopReason::Interrupted {
+        let r = &found.report;
+        let best = r.best.as_ref().map_or_else(String::new, |b| format!("; best objective so far {:.3}", b.objective));
+        match out.dir {
+            Some(dir) => errln!(
+                "interrupted after generation {} ({} evaluations{best}); checkpoint {}\ncontinue with: {}",
+                r.generations,
+                r.evaluations,
+                dir.join("checkpoint.json").display(),
+                resume_command()
+            ),
+            None => errln!("interrupted after generation {} ({} evaluations{best}); without --out there is no checkpoint to resume", r.generations, r.evaluations),
+        }
+        return Err(Reported(crate::INTERRUPTED.into()));
+    }
     let wall_s = t0.elapsed().as_secs_f64();
     let opt = opt_json(&s, config.method, &found, wall_s);
-    if let Some(dir) = out {
+    if let Some(dir) = out.dir {
         write_outputs(dir, &opt, &found.report)?;
     }
     if json {
-        println!("{}", serde_json::to_string_pretty(&opt).expect("serializes"));
+        outln!("{}", serde_json::to_string_pretty(&opt).expect("serializes"));
     } else {
-        println!(
+        outln!(
             "golfer {} with club {}: objective {:.3} (clubhead speed {:.3} m/s) after {} evaluations in {:.1} s ({}, seed {}, {})",
             s.golfer,
             s.club,
@@ -164,10 +247,10 @@ pub(crate) fn optimize(who: &Who, search_args: &Search, out: Option<&Path>, resu
             s.model.backend.name()
         );
         for (n, v) in control_names(s.info()).iter().zip(&found.controls) {
-            println!("  {n:20} {v:.5} s");
+            outln!("  {n:20} {v:.5} s");
         }
-        if let Some(dir) = out {
-            println!("  wrote {}/controls.json, history.csv, history.png/svg; checkpoint {}", dir.display(), dir.join("checkpoint.json").display());
+        if let Some(dir) = out.dir {
+            outln!("  wrote {}/controls.json, history.csv, history.png/svg; checkpoint {}", dir.display(), dir.join("checkpoint.json").display());
         }
     }
     Ok(())
@@ -178,7 +261,7 @@ pub(crate) fn calibrate(scenario: &ScenarioArg, search_args: &Search, from_shipp
     let study = scenario.study()?;
     let sc = search_args.config();
     let config = gsim_golf::calibrate::CalibrateConfig { method: sc.method, seed: sc.seed, budget: sc.budget, from_shipped };
-    let results = gsim_golf::calibrate::calibrate(&study, &config, &mut |line| eprintln!("{line}"))?;
+    let results = gsim_golf::calibrate::calibrate(&study, &config, &mut |line| errln!("{line}"))?;
     if json {
         let mut m = Map::new();
         for r in &results {
@@ -187,13 +270,13 @@ pub(crate) fn calibrate(scenario: &ScenarioArg, search_args: &Search, from_shipp
                 json!({ "constant": r.constant, "value": r.value, "clubhead_speed": r.speed, "target": r.target, "optimisations": r.optimisations }),
             );
         }
-        println!("{}", serde_json::to_string_pretty(&Value::Object(m)).expect("serializes"));
+        outln!("{}", serde_json::to_string_pretty(&Value::Object(m)).expect("serializes"));
     } else {
         let from = if from_shipped { " --from-shipped" } else { "" };
         let budget = sc.budget.map_or_else(String::new, |b| format!(" --budget {b}"));
-        println!("% Calibrated by `gsim calibrate --method {} --seed {}{budget}{from}`:", sc.method.name(), sc.seed);
+        outln!("% Calibrated by `gsim calibrate --method {} --seed {}{budget}{from}`:", sc.method.name(), sc.seed);
         for r in &results {
-            println!("parameters {}: {} = {}", r.parameter_set, r.constant, r.value);
+            outln!("parameters {}: {} = {}", r.parameter_set, r.constant, r.value);
         }
     }
     Ok(())
@@ -203,7 +286,7 @@ pub(crate) fn calibrate(scenario: &ScenarioArg, search_args: &Search, from_shipp
 pub(crate) fn reproduce(scenario: &ScenarioArg, search_args: &Search, quick: bool, out: &Path) -> Result<(), Reported> {
     let study = scenario.study()?;
     let config = gsim_golf::reproduce::ReproduceConfig { quick, out: out.to_path_buf(), search: search_args.config() };
-    let report = gsim_golf::reproduce::reproduce(&study, &config, &mut |line| eprintln!("{line}"))?;
-    println!("wrote {}, its CSV files and plots", report.display());
+    let report = gsim_golf::reproduce::reproduce(&study, &config, &mut |line| errln!("{line}"))?;
+    outln!("wrote {}, its CSV files and plots", report.display());
     Ok(())
 }

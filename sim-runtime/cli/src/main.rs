@@ -2,10 +2,46 @@
 //! every command is a function of the libraries (`model-dsl`, `codegen`,
 //! `gsim-load`, `sim-runtime`, `gsim-golf`).
 //!
-//! Exit status: 0 on success, 1 for bad input (a model with errors, a state
-//! file that does not fit the model), 2 for usage errors (clap's own).
-//! Errors print as `PATH:LINE:COL: error: MESSAGE` for model files, else
-//! `error: MESSAGE`; never a panic or a backtrace.
+//! Exit status: 0 on success, 1 for any error (a model with errors, a state
+//! file that does not fit the model, a usage error, an internal error), 130
+//! for a search stopped by SIGINT (its checkpoint written), 141 when the
+//! reader of standard output went away. Errors print as
+//! `PATH:LINE:COL: error: MESSAGE` for model files, else `error: MESSAGE`;
+//! never a panic or a backtrace: a panic that escapes a command (a bug) is
+//! reported as an internal error.
+
+/// Writes to standard output. A reader that went away ends the command
+/// quietly, with the status a shell reports for a tool that SIGPIPE ended
+/// (`gsim codegen F | head`); any other failure (a full disk) returns the
+/// error from the enclosing function.
+macro_rules! out {
+    ($($t:tt)*) => {
+        if let Err(e) = $crate::write_stdout(format_args!($($t)*)) {
+            return Err(e.into());
+        }
+    };
+}
+
+/// [`out!`] with a newline.
+macro_rules! outln {
+    () => { out!("\n") };
+    ($($t:tt)*) => { out!("{}\n", format_args!($($t)*)) };
+}
+
+/// Writes to standard error; a failure there is ignored, as nobody is left
+/// to tell (the exit status still says what happened).
+macro_rules! err {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = std::io::stderr().write_fmt(format_args!($($t)*));
+    }};
+}
+
+/// [`err!`] with a newline.
+macro_rules! errln {
+    () => { err!("\n") };
+    ($($t:tt)*) => { err!("{}\n", format_args!($($t)*)) };
+}
 
 mod bench;
 mod golf;
@@ -126,6 +162,9 @@ enum Command {
         /// Continue the run whose checkpoint is in --out.
         #[arg(long)]
         resume: bool,
+        /// Replace the results and checkpoint of an earlier run in --out (without it, such a folder is refused).
+        #[arg(long, conflicts_with = "resume")]
+        force: bool,
         /// Start CMA-ES at these controls (a control object or OPT JSON), with a local step size.
         #[arg(long, value_name = "FILE")]
         start: Option<PathBuf>,
@@ -319,62 +358,146 @@ fn rendered(e: &model_dsl::CompileError) -> Reported {
     Reported(s)
 }
 
+/// Writes `args` to standard output (see [`out!`]).
+pub(crate) fn write_stdout(args: std::fmt::Arguments<'_>) -> Result<(), Reported> {
+    use std::io::Write as _;
+    let written = std::io::stdout().lock().write_fmt(args);
+    written.map_err(stdout_failed)
+}
+
+/// The error of a failed write to standard output; a reader that went away
+/// ends the process quietly.
+fn stdout_failed(e: std::io::Error) -> Reported {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        std::process::exit(141);
+    }
+    Reported(format!("error: cannot write to standard output: {e}"))
+}
+
 fn main() -> ExitCode {
-    exit_quietly_when_stdout_closes();
-    let cli = Cli::parse();
-    let result = match cli.command {
-        Command::Check { file } => check(&file),
-        Command::Eval { file, state, variant, compiled } => model::eval(&file, state.as_deref(), variant.as_deref(), compiled),
-        Command::Codegen { file } => codegen_cmd(&file),
-        Command::Simulate { file, state, variant, t_end, out, json, backend, integrator, rtol } => match integrator.method(rtol) {
-            Err(e) => Err(e),
-            Ok(method) => model::simulate(&model::SimulateArgs {
-            file: &file,
-            state: state.as_deref(),
-            variant: variant.as_deref(),
-            t_end,
-            out: out.as_deref(),
-            json,
-            backend,
-            method,
-        }),
-        },
-        Command::Assemble { file, state, hold, variant } => model::assemble(&file, state.as_deref(), &hold, variant.as_deref()),
-        Command::Compile { file } => model::compile(&file),
-        Command::Bench { json, scenario } => bench::run(&scenario, json),
-        Command::Swing { who, controls, out, json, thesis_integrator } => {
-            golf::swing(&who, controls.as_deref(), out.as_deref(), json, thesis_integrator)
+    record_panics();
+    watch_derivations();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // Help and version go to stdout with status 0; a usage error is
+            // bad input like any other: status 1 (CONTRACT.md).
+            let code = if e.use_stderr() { 1 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
         }
-        Command::Optimize { who, search, out, resume, start, json } => {
-            golf::optimize(&who, &search, out.as_deref(), resume, start.as_deref(), json)
-        }
-        Command::Reproduce { quick, out, scenario, search } => golf::reproduce(&scenario, &search, quick, &out),
-        Command::Calibrate { search, scenario, from_shipped, json } => golf::calibrate(&scenario, &search, from_shipped, json),
     };
+    let result = match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(cli))) {
+        Ok(r) => r.and_then(|()| {
+            use std::io::Write as _;
+            std::io::stdout().flush().map_err(stdout_failed)
+        }),
+        Err(_) => Err(Reported(format!(
+            "error: internal error (a bug of gsim; please report it with the command that caused it): {}",
+            first_panic().unwrap_or_else(|| "a panic without a message".into())
+        ))),
+    };
+    let caught = PANICS.load(std::sync::atomic::Ordering::SeqCst);
+    if result.is_ok() && caught > 0 {
+        // Panics inside simulations that a search scored as failures.
+        errln!(
+            "warning: {caught} internal error{} (a bug of gsim) caught and scored as failed simulations; the first: {}",
+            if caught == 1 { " was" } else { "s were" },
+            first_panic().unwrap_or_default()
+        );
+    }
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        Err(Reported(msg)) if msg == INTERRUPTED => ExitCode::from(130),
         Err(Reported(msg)) => {
-            eprint!("{msg}");
+            err!("{msg}");
             if !msg.ends_with('\n') {
-                eprintln!();
+                errln!();
             }
             ExitCode::from(1)
         }
     }
 }
 
-/// `gsim codegen F | head` closes the pipe early and `println!` then panics:
-/// a command whose output nobody reads any more stops quietly instead, with
-/// the status a shell reports for a tool that SIGPIPE ended (128 + 13).
-fn exit_quietly_when_stdout_closes() {
-    let default = std::panic::take_hook();
-    std::panic::set_hook(Box::new(move |info| {
+/// Prints what a derivation is doing once it has run for a few seconds,
+/// every ten seconds: a model of thousands of bodies derives for minutes,
+/// and silence would look like a hang.
+fn watch_derivations() {
+    let watch = || {
+        let mut printed: Option<std::time::Instant> = None;
+        loop {
+            std::thread::sleep(std::time::Duration::from_secs(1));
+            let Some(s) = codegen::progress::current() else { continue };
+            let running = s.started.elapsed().as_secs();
+            if running >= 5 && printed.is_none_or(|t| t.elapsed().as_secs() >= 10) {
+                errln!("deriving the equations ({running} s): {} {} of {}, {} expression nodes so far", s.what, s.done + 1, s.total, s.nodes);
+                printed = Some(std::time::Instant::now());
+            }
+        }
+    };
+    // Without a thread there is no progress line, and nothing else changes.
+    let _ = std::thread::Builder::new().name("progress".into()).spawn(watch);
+}
+
+/// The error of a command that SIGINT stopped and that said so already.
+pub(crate) const INTERRUPTED: &str = "\u{0}interrupted";
+
+fn run(cli: Cli) -> Result<(), Reported> {
+    match cli.command {
+        Command::Check { file } => check(&file),
+        Command::Eval { file, state, variant, compiled } => model::eval(&file, state.as_deref(), variant.as_deref(), compiled),
+        Command::Codegen { file } => codegen_cmd(&file),
+        Command::Simulate { file, state, variant, t_end, out, json, backend, integrator, rtol } => {
+            let method = integrator.method(rtol)?;
+            model::simulate(&model::SimulateArgs {
+                file: &file,
+                state: state.as_deref(),
+                variant: variant.as_deref(),
+                t_end,
+                out: out.as_deref(),
+                json,
+                backend,
+                method,
+            })
+        }
+        Command::Assemble { file, state, hold, variant } => model::assemble(&file, state.as_deref(), &hold, variant.as_deref()),
+        Command::Compile { file } => model::compile(&file),
+        Command::Bench { json, scenario } => bench::run(&scenario, json),
+        Command::Swing { who, controls, out, json, thesis_integrator } => {
+            golf::swing(&who, controls.as_deref(), out.as_deref(), json, thesis_integrator)
+        }
+        Command::Optimize { who, search, out, resume, force, start, json } => {
+            golf::optimize(&who, &search, &golf::OptimizeOutput { dir: out.as_deref(), resume, force }, start.as_deref(), json)
+        }
+        Command::Reproduce { quick, out, scenario, search } => golf::reproduce(&scenario, &search, quick, &out),
+        Command::Calibrate { search, scenario, from_shipped, json } => golf::calibrate(&scenario, &search, from_shipped, json),
+    }
+}
+
+/// Panics seen (caught by a search, or escaping a command).
+static PANICS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+static FIRST_PANIC: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
+
+fn first_panic() -> Option<String> {
+    FIRST_PANIC.lock().ok().and_then(|p| p.clone())
+}
+
+/// Replaces the default panic message (a backtrace hint for developers) by
+/// a record that `main` reports as an internal error: the last line of
+/// defence, not the way any input is handled.
+fn record_panics() {
+    std::panic::set_hook(Box::new(|info| {
         let payload = info.payload();
-        let msg = payload.downcast_ref::<String>().map(String::as_str).or_else(|| payload.downcast_ref::<&str>().copied());
-        if msg.is_some_and(|m| m.starts_with("failed printing to stdout")) {
+        let msg = payload.downcast_ref::<String>().map(String::as_str).or_else(|| payload.downcast_ref::<&str>().copied()).unwrap_or("");
+        // `println!` in a library whose reader went away.
+        if msg.starts_with("failed printing to stdout") && msg.contains("Broken pipe") {
             std::process::exit(141);
         }
-        default(info);
+        PANICS.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        if let Ok(mut first) = FIRST_PANIC.lock() {
+            let at = info.location().map_or_else(String::new, |l| format!(" at {}:{}", l.file(), l.line()));
+            first.get_or_insert_with(|| format!("{msg}{at}"));
+        }
     }));
 }
 
@@ -386,15 +509,15 @@ pub(crate) fn compile(file: &std::path::Path) -> Result<model_dsl::Compiled, Rep
 fn check(file: &std::path::Path) -> Result<(), Reported> {
     let c = compile(file)?;
     if !c.warnings.is_empty() {
-        eprint!("{}", c.warnings.render(&c.sources));
+        err!("{}", c.warnings.render(&c.sources));
     }
-    print!("{}", model_dsl::summary(&c.model));
+    out!("{}", model_dsl::summary(&c.model));
     if !c.model.constraints.is_empty() {
         // The initial values are a model's first guess: say when they do not
         // close its loops, and what to run.
         let interp = codegen::Interpreter::new(&c.model).map_err(|e| Reported(format!("error: {}: {e}", file.display())))?;
         if let Some(v) = sim_runtime::constraints::initial_violation(&interp) {
-            eprintln!(
+            errln!(
                 "warning: the initial values violate {} by {:.3e} {} at the {} level: run `gsim assemble {}` for a consistent state (simulations refuse this one)",
                 v.row,
                 v.residual,
@@ -410,6 +533,7 @@ fn check(file: &std::path::Path) -> Result<(), Reported> {
 fn codegen_cmd(file: &std::path::Path) -> Result<(), Reported> {
     let g = codegen::generate(file, None).map_err(|e| Reported(e.to_string()))?;
     let text = codegen::emit::format(&g.tokens).map_err(|e| Reported(format!("error: generated code does not parse: {e}")))?;
-    print!("// @generated by `gsim codegen {}`: do not edit.\n{text}", file.display());
+    // The path escaped: a newline in it must not end the comment.
+    out!("// @generated by `gsim codegen {}`: do not edit.\n{text}", file.display().to_string().escape_debug());
     Ok(())
 }

@@ -36,7 +36,7 @@ pub(crate) fn eval(file: &Path, state_file: Option<&Path>, variant: Option<&str>
     let v = sim_runtime::eval::variant_index(info, variant).map_err(err)?;
     let s = state(&model, state_file)?;
     let json = sim_runtime::eval::eval_json(&*model.system, v, &s).map_err(err)?;
-    println!("{}", serde_json::to_string_pretty(&json).expect("JSON values serialize"));
+    outln!("{}", serde_json::to_string_pretty(&json).expect("JSON values serialize"));
     Ok(())
 }
 
@@ -88,13 +88,13 @@ pub(crate) fn simulate(a: &SimulateArgs<'_>) -> Result<(), Reported> {
     });
     if let Some(dir) = a.out {
         let path = dir.join("simulation.json");
-        std::fs::write(&path, serde_json::to_string_pretty(&sim_json).expect("serializes") + "\n")
+        sim_runtime::files::write_atomic(&path, (serde_json::to_string_pretty(&sim_json).expect("serializes") + "\n").as_bytes())
             .map_err(|e| err(format!("cannot write {}: {e}", path.display())))?;
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&sim_json).expect("serializes"));
+        outln!("{}", serde_json::to_string_pretty(&sim_json).expect("serializes"));
     } else {
-        println!(
+        outln!(
             "{}: {} from t = {} s to {} s in variant {} ({})",
             a.file.display(),
             info.name,
@@ -103,13 +103,13 @@ pub(crate) fn simulate(a: &SimulateArgs<'_>) -> Result<(), Reported> {
             info.variants[variant].name,
             model.backend.name()
         );
-        println!("  {} steps, {} rhs evaluations", sim.steps, sim.rhs_evals);
-        println!("  energy {:.9e} J -> {:.9e} J (change {:.3e} J)", sim.energy_initial, sim.energy_final, sim.energy_final - sim.energy_initial);
+        outln!("  {} steps, {} rhs evaluations", sim.steps, sim.rhs_evals);
+        outln!("  energy {:.9e} J -> {:.9e} J (change {:.3e} J)", sim.energy_initial, sim.energy_final, sim.energy_final - sim.energy_initial);
         if !info.constraints.is_empty() {
-            println!("  largest configuration-constraint residual {:.3e}", sim.constraint_residual_max);
+            outln!("  largest configuration-constraint residual {:.3e}", sim.constraint_residual_max);
         }
         if let Some(d) = a.out {
-            println!("  wrote {}/simulation.csv and simulation.json", d.display());
+            outln!("  wrote {}/simulation.csv and simulation.json", d.display());
         }
     }
     Ok(())
@@ -125,15 +125,15 @@ pub(crate) fn assemble(file: &Path, state_file: Option<&Path>, hold: &[String], 
     };
     let s = state(&model, state_file)?;
     if info.constraints.is_empty() {
-        eprintln!("note: {} has no constraints; the state is unchanged", file.display());
+        errln!("note: {} has no constraints; the state is unchanged", file.display());
     }
     let a = sim_runtime::constraints::assemble(&*model.system, &s.x, hold, variant).map_err(err)?;
-    eprintln!(
+    errln!(
         "assembled in {} Newton steps (variant {}): largest residual {:.1e} (position), {:.1e} (velocity)",
         a.iterations, info.variants[variant].name, a.residuals.position, a.residuals.velocity
     );
     let out = State { x: a.x, given_inputs: Vec::new() };
-    println!("{}", serde_json::to_string_pretty(&out.to_json(info)).expect("serializes"));
+    outln!("{}", serde_json::to_string_pretty(&out.to_json(info)).expect("serializes"));
     Ok(())
 }
 
@@ -143,10 +143,10 @@ pub(crate) fn compile(file: &Path) -> Result<(), Reported> {
     let options = LoadOptions { progress: true, ..LoadOptions::default() };
     let entry = gsim_load::compile_cached(file, &options)?;
     if entry.built_now {
-        println!("compiled {} in {:.1} s: {}", file.display(), entry.build_seconds, entry.library.display());
+        outln!("compiled {} in {:.1} s: {}", file.display(), entry.build_seconds, entry.library.display());
     } else {
-        println!("{} is already compiled: {} (built in {:.1} s)", file.display(), entry.library.display(), entry.build_seconds);
+        outln!("{} is already compiled: {} (built in {:.1} s)", file.display(), entry.library.display(), entry.build_seconds);
     }
-    println!("every command now runs it compiled (--backend auto); an edit to the file makes it interpreted again until recompiled");
+    outln!("every command now runs it compiled (--backend auto); an edit to the file makes it interpreted again until recompiled");
     Ok(())
 }
