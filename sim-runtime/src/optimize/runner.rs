@@ -388,9 +388,10 @@ impl Limits {
 /// (nested objects by dotted paths, anything else as a whole).
 fn identity_differences(stored: &serde_json::Value, expected: &serde_json::Value) -> Vec<String> {
     use serde_json::Value;
-    // The stored identity went through JSON text, whose float parser is not
-    // correctly rounded; the expected one goes through the same text, so
-    // that a float compares equal to itself.
+    // The stored identity went through JSON text, and serde_json's float
+    // parser is correctly rounded only with its `float_roundtrip` feature;
+    // the expected one goes through the same text, so that a float compares
+    // equal to itself whichever features the build has.
     let expected: Value =
         serde_json::from_str(&expected.to_string()).unwrap_or_else(|_| expected.clone());
     fn diff(path: &str, stored: &Value, expected: &Value, out: &mut Vec<String>) {
@@ -943,6 +944,172 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     Ok(())
 }
 
+/// Test helpers shared by the optimisers' checkpoint tests: edit a real
+/// checkpoint as JSON, resume it, and check the outcome.
+#[cfg(test)]
+pub(crate) mod testing {
+    use super::*;
+    use crate::optimize::random::stream;
+    use rand::RngExt;
+    use serde_json::Value;
+
+    /// A fresh directory under the system's temporary one.
+    pub(crate) fn temp_dir(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("gsim-{name}-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    /// The checkpoint at `path` as JSON.
+    pub(crate) fn load(path: &Path) -> Value {
+        serde_json::from_str(&fs::read_to_string(path).unwrap()).unwrap()
+    }
+
+    /// Writes `json` to `path` and resumes it, asserting that resuming
+    /// does not panic.
+    pub(crate) fn resume_json<O>(json: &Value, path: &Path) -> Result<Runner<'static, O>, OptimizeError>
+    where
+        O: Optimizer + DeserializeOwned,
+    {
+        fs::write(path, serde_json::to_vec(json).unwrap()).unwrap();
+        catch_unwind(AssertUnwindSafe(|| Runner::<O>::resume(path)))
+            .unwrap_or_else(|_| panic!("resuming {} panicked", path.display()))
+    }
+
+    /// Edits a copy of the checkpoint `original` with `edit`, resumes it and
+    /// asserts an [`OptimizeError::Invalid`] whose message starts with
+    /// `field` (and names the file).
+    pub(crate) fn assert_invalid<O>(original: &Value, dir: &Path, field: &str, edit: impl FnOnce(&mut Value))
+    where
+        O: Optimizer + DeserializeOwned,
+    {
+        let mut json = original.clone();
+        edit(&mut json);
+        let path = dir.join("tampered.json");
+        match resume_json::<O>(&json, &path) {
+            Err(e @ OptimizeError::Invalid { .. }) => {
+                let OptimizeError::Invalid { message, .. } = &e else { unreachable!() };
+                assert!(message.starts_with(field), "expected an error about {field}, got: {e}");
+                assert!(e.to_string().contains("tampered.json"), "{e}");
+            }
+            Err(e) => panic!("expected an Invalid error about {field}, got: {e}"),
+            Ok(_) => panic!("the checkpoint with a bad {field} was accepted"),
+        }
+    }
+
+    /// JSON pointers to every number, float string and array in `v`.
+    fn leaves(v: &Value, at: String, numbers: &mut Vec<String>, arrays: &mut Vec<String>) {
+        match v {
+            Value::Number(_) => numbers.push(at),
+            Value::String(s) if s.parse::<f64>().is_ok() => numbers.push(at),
+            Value::Array(a) => {
+                for (i, x) in a.iter().enumerate() {
+                    leaves(x, format!("{at}/{i}"), numbers, arrays);
+                }
+                arrays.push(at);
+            }
+            Value::Object(m) => {
+                for (k, x) in m {
+                    leaves(x, format!("{at}/{k}"), numbers, arrays);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// The property test of resuming: `cases` random single edits of the
+    /// checkpoint `original` (a number or float string negated, zeroed,
+    /// made 1e300, huge, NaN or infinite; an array element dropped or
+    /// duplicated). Each must either be refused with an error, or resume
+    /// into a runner whose next generation runs without panicking, asks
+    /// only for candidates of its dimension, and writes a checkpoint that
+    /// resumes again. `GSIM_CHECKPOINT_FUZZ_CASES` raises the count.
+    pub(crate) fn fuzz<O>(original: &Value, dir: &Path, cases: usize, seed: u64)
+    where
+        O: Optimizer + Serialize + DeserializeOwned,
+    {
+        let cases = std::env::var("GSIM_CHECKPOINT_FUZZ_CASES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(cases);
+        let (mut numbers, mut arrays) = (Vec::new(), Vec::new());
+        leaves(original, String::new(), &mut numbers, &mut arrays);
+        let path = dir.join("fuzz.json");
+        let (mut refused, mut ran) = (0, 0);
+        for case in 0..cases as u64 {
+            let mut rng = stream(seed, case, 0, 0);
+            let mut json = original.clone();
+            let what = if rng.random_range(0..4) == 0 {
+                let at = &arrays[rng.random_range(0..arrays.len())];
+                let Value::Array(a) = json.pointer_mut(at).unwrap() else { unreachable!() };
+                if a.is_empty() {
+                    continue;
+                }
+                let i = rng.random_range(0..a.len());
+                if rng.random::<bool>() {
+                    a.remove(i);
+                    format!("{at}: dropped element {i}")
+                } else {
+                    let x = a[i].clone();
+                    a.insert(i, x);
+                    format!("{at}: duplicated element {i}")
+                }
+            } else {
+                let at = &numbers[rng.random_range(0..numbers.len())];
+                let leaf = json.pointer_mut(at).unwrap();
+                let new = match (rng.random_range(0..7), &*leaf) {
+                    (0, Value::Number(n)) => match n.as_i64() {
+                        Some(i) => Value::from(-i),
+                        None => Value::from(-n.as_f64().unwrap()),
+                    },
+                    (0, Value::String(s)) => Value::from(format!("{:?}", -s.parse::<f64>().unwrap())),
+                    (1, Value::Number(_)) => Value::from(0),
+                    (1, Value::String(_)) => Value::from("0.0"),
+                    (2, Value::Number(_)) => Value::from(1e300),
+                    (2, Value::String(_)) => Value::from("1e300"),
+                    (3, _) => Value::from(u64::MAX),
+                    (4, _) => Value::from(1_000_000_000_000u64),
+                    (5, _) => Value::from("NaN"),
+                    _ => Value::from("inf"),
+                };
+                let what = format!("{at}: {leaf} -> {new}");
+                *leaf = new;
+                what
+            };
+            let Ok(runner) = resume_json::<O>(&json, &path) else {
+                refused += 1;
+                continue;
+            };
+            ran += 1;
+            let dimension = runner.optimizer().dimension();
+            let next = runner.generation() + 1;
+            let outcome = catch_unwind(AssertUnwindSafe(|| {
+                let mut runner = runner
+                    .with_catch_panics(false)
+                    .with_limits(Limits {
+                        max_generations: Some(next),
+                        ..Limits::default()
+                    });
+                runner.run(|x: &[f64]| {
+                    assert_eq!(x.len(), dimension, "a candidate of the wrong dimension");
+                    x.iter().map(|v| -v * v).sum::<f64>()
+                })
+            }));
+            match outcome {
+                Err(_) => panic!("case {case} ({what}) was accepted and then panicked"),
+                Ok(Err(e)) => panic!("case {case} ({what}): {e}"),
+                Ok(Ok(_)) => {}
+            }
+            if let Err(e) = catch_unwind(AssertUnwindSafe(|| Runner::<O>::resume(&path)))
+                .unwrap_or_else(|_| panic!("case {case} ({what}): resuming its next generation panicked"))
+            {
+                panic!("case {case} ({what}): its next generation does not resume: {e}");
+            }
+        }
+        assert!(refused > 0 && ran > 0, "{refused} refused, {ran} ran");
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1156,6 +1323,177 @@ mod tests {
         ));
         let bad = Runner::new(toy(3)).with_checkpoint(dir.join("no-such-dir").join("x.json"));
         assert!(matches!(bad.run_once(), Err(OptimizeError::Io { .. })));
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Fails on about a third of the candidates.
+    fn toy_objective(x: &[f64]) -> Option<f64> {
+        ((x[0] * 1000.0) as i64 % 3 != 0).then(|| -sphere(x))
+    }
+
+    /// A checkpoint of 9 generations of the toy, with `identity`.
+    fn toy_checkpoint(dir: &Path, name: &str, identity: serde_json::Value) -> PathBuf {
+        let path = dir.join(name);
+        Runner::new(toy(25))
+            .with_checkpoint(&path)
+            .with_identity(identity)
+            .with_max_generations(9)
+            .run(toy_objective)
+            .unwrap();
+        path
+    }
+
+    fn identity() -> serde_json::Value {
+        serde_json::json!({
+            "method": "ga",
+            "golfer": "medium",
+            "club": "driver",
+            "seed": 5,
+            "controls": ["a", "b"],
+            "bounds": {"lower": [0.0, 0.1], "upper": [0.3, 0.7]},
+        })
+    }
+
+    #[test]
+    fn error_variants_tell_the_causes_apart() {
+        let dir = testing::temp_dir("runner-variants");
+        let path = toy_checkpoint(&dir, "toy.json", serde_json::Value::Null);
+        let original = testing::load(&path);
+        let err = Runner::<Toy>::resume(dir.join("missing.json")).err().unwrap();
+        assert!(matches!(err, OptimizeError::Io { .. }), "{err}");
+        fs::write(&path, "not json").unwrap();
+        assert!(matches!(Runner::<Toy>::resume(&path), Err(OptimizeError::Json { .. })));
+        for (key, value) in [("version", serde_json::json!(2)), ("format", serde_json::json!("other"))] {
+            let mut json = original.clone();
+            json[key] = value;
+            let err = testing::resume_json::<Toy>(&json, &path).err().unwrap();
+            assert!(matches!(err, OptimizeError::Format { .. }), "{err}");
+        }
+        // A field of another optimiser type: the state does not parse.
+        let mut json = original.clone();
+        json["optimizer"]["batch"] = serde_json::json!("ten");
+        let err = testing::resume_json::<Toy>(&json, &path).err().unwrap();
+        assert!(matches!(err, OptimizeError::Json { .. }), "{err}");
+        // Checkpoints written before identities existed still load.
+        let mut json = original.clone();
+        json.as_object_mut().unwrap().remove("identity").unwrap();
+        let runner = testing::resume_json::<Toy>(&json, &path).unwrap();
+        assert!(runner.identity().is_null());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn tampered_runner_state_is_located() {
+        use serde_json::json;
+        let dir = testing::temp_dir("runner-tamper");
+        let path = toy_checkpoint(&dir, "toy.json", serde_json::Value::Null);
+        let original = testing::load(&path);
+        assert!(original["state"]["failures"].as_u64().unwrap() > 0, "the test wants failures");
+        let check = |field: &str, edit: &dyn Fn(&mut serde_json::Value)| {
+            testing::assert_invalid::<Toy>(&original, &dir, field, |j| edit(j));
+        };
+        check("state.best.objective", &|j| j["state"]["best"]["objective"] = json!("1e300"));
+        check("state.best.objective", &|j| j["state"]["best"]["objective"] = json!("NaN"));
+        check("state.best.x", &|j| {
+            j["state"]["best"]["x"].as_array_mut().unwrap().push(json!("0.5"));
+        });
+        check("state.best.x[1]", &|j| j["state"]["best"]["x"][1] = json!("inf"));
+        check("state.best.generation", &|j| j["state"]["best"]["generation"] = json!(10));
+        check("state.best.evaluation", &|j| j["state"]["best"]["evaluation"] = json!(0));
+        check("state.best", &|j| j["state"]["best"] = json!(null));
+        check("state.failures", &|j| {
+            j["state"]["failures"] = json!(j["state"]["evaluations"].as_u64().unwrap() + 1);
+        });
+        check("state.failures", &|j| j["state"]["failures"] = json!(0));
+        check("state.evaluations", &|j| j["state"]["evaluations"] = json!(1000));
+        check("state.history", &|j| j["state"]["generation"] = json!(8));
+        check("state.history", &|j| {
+            j["state"]["history"].as_array_mut().unwrap().pop();
+        });
+        check("state.history[3].generation", &|j| j["state"]["history"][3]["generation"] = json!(7));
+        check("state.history[3].evaluations", &|j| j["state"]["history"][3]["evaluations"] = json!(1_000_000_000_000u64));
+        check("state.history[3].failures", &|j| j["state"]["history"][3]["failures"] = json!(11));
+        check("state.history[3].best_so_far", &|j| j["state"]["history"][3]["best_so_far"] = json!("1e300"));
+        check("state.history[3].best", &|j| j["state"]["history"][3]["best"] = json!("NaN"));
+        check("limits.target", &|j| j["limits"]["target"] = json!("NaN"));
+        check("optimizer.centre[0]", &|j| j["optimizer"]["centre"][0] = json!("NaN"));
+        check("optimizer.batch", &|j| j["optimizer"]["batch"] = json!(1_000_000_000_000u64));
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn identity_is_recorded_and_checked() {
+        let dir = testing::temp_dir("runner-identity");
+        let objective = toy_objective;
+        let full = Runner::new(toy(25)).run(objective).unwrap();
+        let path = toy_checkpoint(&dir, "toy.json", identity());
+
+        // The same identity resumes, and ends exactly as the uninterrupted run.
+        let mut resumed = Runner::<Toy>::resume_checked(&path, &identity())
+            .unwrap()
+            .with_limits(Limits::default());
+        assert_eq!(resumed.identity(), &identity());
+        assert_eq!(resumed.run(objective).unwrap(), full);
+        // It keeps recording it.
+        assert_eq!(testing::load(&path)["identity"], identity());
+
+        // Every differing key is listed, and keys missing on either side.
+        let path = toy_checkpoint(&dir, "toy.json", identity());
+        let mut other = identity();
+        other["golfer"] = "fast".into();
+        other["bounds"]["upper"][1] = 0.8.into();
+        other.as_object_mut().unwrap().remove("club");
+        other["scenario"] = "wind".into();
+        let Err(OptimizeError::Mismatch { mut differences, .. }) = Runner::<Toy>::resume_checked(&path, &other) else {
+            panic!("a different identity was accepted");
+        };
+        // (The order of the keys depends on serde_json's `preserve_order`.)
+        differences.sort();
+        assert_eq!(
+            differences,
+            vec![
+                r#"bounds.upper: the checkpoint has [0.3,0.7], this run [0.3,0.8]"#.to_string(),
+                r#"club: the checkpoint has "driver", this run has none"#.to_string(),
+                r#"golfer: the checkpoint has "medium", this run "fast""#.to_string(),
+                r#"scenario: the checkpoint has none, this run "wind""#.to_string(),
+            ]
+        );
+        let message = Runner::<Toy>::resume_checked(&path, &other).err().unwrap().to_string();
+        assert!(message.contains("toy.json") && message.contains("golfer: the checkpoint has \"medium\""), "{message}");
+
+        // A checkpoint without an identity says so.
+        let bare = toy_checkpoint(&dir, "bare.json", serde_json::Value::Null);
+        let Err(OptimizeError::Mismatch { differences, .. }) = Runner::<Toy>::resume_checked(&bare, &identity()) else {
+            panic!("a checkpoint without identity was accepted");
+        };
+        assert_eq!(differences.len(), 1);
+        assert!(differences[0].contains("records no run identity"), "{differences:?}");
+        assert!(Runner::<Toy>::resume_checked(&bare, &serde_json::Value::Null).is_ok());
+
+        // Floats that serde_json's parser reads back one ulp off (without
+        // its `float_roundtrip` feature) still match; with the feature, any
+        // float does.
+        let mut z = 1u64;
+        let off = (0..10_000)
+            .map(|_| {
+                z = crate::optimize::random::splitmix64(z);
+                (z >> 11) as f64 / (1u64 << 53) as f64
+            })
+            .find(|&x| {
+                serde_json::from_str::<f64>(&serde_json::to_string(&x).unwrap()).unwrap() != x
+            })
+            .unwrap_or(0.1 + 0.2);
+        let exact = serde_json::json!({"bound": off});
+        let path = toy_checkpoint(&dir, "float.json", exact.clone());
+        assert!(Runner::<Toy>::resume_checked(&path, &exact).is_ok(), "{off:?}");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn random_edits_of_a_checkpoint_never_panic() {
+        let dir = testing::temp_dir("runner-fuzz");
+        let path = toy_checkpoint(&dir, "toy.json", identity());
+        testing::fuzz::<Toy>(&testing::load(&path), &dir, 300, 1);
         fs::remove_dir_all(&dir).unwrap();
     }
 
