@@ -577,7 +577,7 @@ impl Strategy {
             ("strategy.penalty.dfithist", dfithist),
             ("strategy.penalty.weights", &self.penalty.weights),
         ] {
-            if let Some(i) = v.iter().position(|x| !(*x >= 0.0)) {
+            if let Some(i) = v.iter().position(|x| x.is_nan() || *x < 0.0) {
                 return Err(format!("{name}[{i}]: {:?} is not a non-negative number", v[i]));
             }
         }
@@ -1654,6 +1654,196 @@ mod tests {
         assert_eq!(back, cm);
         assert_eq!(serde_json::to_string(&back).unwrap(), json);
         assert_eq!(back.ask(), cm.ask());
+    }
+
+    /// A checkpoint of a bounded 4-dimensional CMA-ES, `after` generations
+    /// into its second run (the first restart), in the given regime.
+    fn cmaes_checkpoint(dir: &std::path::Path, regime: RestartRegime, after: u64) -> serde_json::Value {
+        let mut c = CmaesConfig::in_bounds(Bounds::uniform(4, -5.12, 5.12).unwrap()).unwrap();
+        c.tol_fun = 1e-4;
+        c.max_restarts = 2;
+        c.restart_regime = regime;
+        let objective = |x: &[f64]| (x[2] < 4.0).then(|| rastrigin(x));
+        let mut probe = Runner::new(Cmaes::new(c.clone(), 3).unwrap())
+            .with_direction(Direction::Minimize)
+            .with_max_evaluations(20_000);
+        probe.run(objective).unwrap();
+        let first_restart = probe.optimizer().runs()[0].end_generation;
+        let path = dir.join("cmaes.json");
+        Runner::new(Cmaes::new(c, 3).unwrap())
+            .with_direction(Direction::Minimize)
+            .with_checkpoint(&path)
+            .with_max_generations(first_restart + after)
+            .run(objective)
+            .unwrap();
+        crate::optimize::runner::testing::load(&path)
+    }
+
+    #[test]
+    fn tampered_checkpoints_are_located_errors() {
+        use crate::optimize::runner::testing::{assert_invalid, temp_dir};
+        use serde_json::json;
+        let dir = temp_dir("cmaes-tamper");
+        let original = cmaes_checkpoint(&dir, RestartRegime::Ipop, 5);
+        assert_eq!(original["optimizer"]["runs"].as_array().unwrap().len(), 1);
+        let check = |field: &str, edit: &dyn Fn(&mut serde_json::Value)| {
+            assert_invalid::<Cmaes>(&original, &dir, field, |j| edit(&mut j["optimizer"]));
+        };
+        // Configuration.
+        check("optimizer.config.bounds", &|o| {
+            o["config"]["bounds"]["lower"][1] = json!("6");
+        });
+        check("optimizer.config.bounds", &|o| {
+            o["config"]["bounds"]["lower"].as_array_mut().unwrap().pop();
+        });
+        check("optimizer.config.sigma", &|o| {
+            o["config"]["sigma"].as_array_mut().unwrap().pop();
+        });
+        check("optimizer.config.sigma", &|o| o["config"]["sigma"][0] = json!("-1"));
+        check("optimizer.config.mean", &|o| o["config"]["mean"][0] = json!("7"));
+        check("optimizer.config.population_size", &|o| {
+            o["config"]["population_size"] = json!(1_000_000_000_000u64);
+        });
+        check("optimizer.config.population_growth", &|o| o["config"]["population_growth"] = json!(0));
+        check("optimizer.config.tol_fun", &|o| o["config"]["tol_fun"] = json!("NaN"));
+        // Strategy parameters.
+        check("optimizer.strategy.params.lambda", &|o| {
+            o["strategy"]["params"]["lambda"] = json!(1_000_000_000_000u64);
+        });
+        check("optimizer.strategy.params.lambda", &|o| o["strategy"]["params"]["lambda"] = json!(1));
+        check("optimizer.strategy.params.mu", &|o| {
+            let lambda = o["strategy"]["params"]["lambda"].as_u64().unwrap();
+            o["strategy"]["params"]["mu"] = json!(lambda + 1);
+        });
+        check("optimizer.strategy.params.mu", &|o| o["strategy"]["params"]["mu"] = json!(0));
+        check("optimizer.strategy.params.weights", &|o| o["strategy"]["params"]["weights"] = json!([]));
+        check("optimizer.strategy.params.weights", &|o| {
+            o["strategy"]["params"]["weights"].as_array_mut().unwrap().pop();
+        });
+        check("optimizer.strategy.params.weights[0]", &|o| o["strategy"]["params"]["weights"][0] = json!("NaN"));
+        check("optimizer.strategy.params.weights", &|o| o["strategy"]["params"]["weights"][0] = json!("0.9"));
+        check("optimizer.strategy.params.cs", &|o| o["strategy"]["params"]["cs"] = json!("0.9"));
+        check("optimizer.strategy.params.damps", &|o| o["strategy"]["params"]["damps"] = json!("-1"));
+        // Strategy state.
+        check("optimizer.strategy.sigma", &|o| o["strategy"]["sigma"] = json!("NaN"));
+        check("optimizer.strategy.sigma", &|o| o["strategy"]["sigma"] = json!("-0.5"));
+        check("optimizer.strategy.sigma0", &|o| o["strategy"]["sigma0"] = json!("0"));
+        check("optimizer.strategy.mean", &|o| {
+            o["strategy"]["mean"].as_array_mut().unwrap().pop();
+        });
+        check("optimizer.strategy.mean[2]", &|o| o["strategy"]["mean"][2] = json!("inf"));
+        check("optimizer.strategy.c", &|o| {
+            o["strategy"]["c"].as_array_mut().unwrap().pop();
+        });
+        check("optimizer.strategy.c[1]", &|o| o["strategy"]["c"][1] = json!("0.123"));
+        check("optimizer.strategy.c[5]", &|o| o["strategy"]["c"][5] = json!("-1"));
+        check("optimizer.strategy.b", &|o| o["strategy"]["b"][0] = json!("3"));
+        check("optimizer.strategy.d[0]", &|o| o["strategy"]["d"][0] = json!("0"));
+        check("optimizer.strategy.d", &|o| {
+            o["strategy"]["d"].as_array_mut().unwrap().push(json!("1"));
+        });
+        check("optimizer.strategy.pc", &|o| {
+            o["strategy"]["pc"].as_array_mut().unwrap().pop();
+        });
+        check("optimizer.strategy.ps[0]", &|o| o["strategy"]["ps"][0] = json!("NaN"));
+        check("optimizer.strategy.fun_hist", &|o| {
+            o["strategy"]["fun_hist"].as_array_mut().unwrap().pop();
+        });
+        check("optimizer.strategy.median_hist", &|o| {
+            o["strategy"]["median_hist"].as_array_mut().unwrap().pop();
+        });
+        check("optimizer.strategy.best_hist[0]", &|o| o["strategy"]["best_hist"][0] = json!("NaN"));
+        check("optimizer.strategy.penalty.dfithist", &|o| o["strategy"]["penalty"]["dfithist"] = json!([]));
+        check("optimizer.strategy.penalty.weights", &|o| {
+            o["strategy"]["penalty"]["weights"].as_array_mut().unwrap().pop();
+        });
+        // Counters and runs.
+        check("optimizer.strategy.iteration", &|o| o["strategy"]["iteration"] = json!(2));
+        check("optimizer.strategy.iteration", &|o| o["generation"] = json!(1));
+        check("optimizer.run_start", &|o| o["run_start"] = json!(0));
+        check("optimizer.runs[0].end_generation", &|o| o["runs"][0]["end_generation"] = json!(0));
+        check("optimizer.runs[0].population_size", &|o| o["runs"][0]["population_size"] = json!(9));
+        check("optimizer.runs[0].small", &|o| o["runs"][0]["small"] = json!(true));
+        check("optimizer.small", &|o| o["small"] = json!(true));
+        check("optimizer.finished", &|o| {
+            o["finished"] = json!("done");
+            o["runs"] = json!([]);
+        });
+        // The runner's own state, with this optimiser's dimension.
+        let check = |field: &str, edit: &dyn Fn(&mut serde_json::Value)| {
+            assert_invalid::<Cmaes>(&original, &dir, field, |j| edit(&mut j["state"]));
+        };
+        check("state.best.objective", &|s| s["best"]["objective"] = json!("-1e300"));
+        check("state.best.objective", &|s| s["best"]["objective"] = json!("NaN"));
+        check("state.best.x", &|s| {
+            s["best"]["x"].as_array_mut().unwrap().extend([json!("0"), json!("0"), json!("0")]);
+        });
+        check("state.failures", &|s| s["failures"] = json!(s["evaluations"].as_u64().unwrap() + 1));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A checkpoint of another optimiser type is a `Json` error, one of a
+    /// 4-dimensional search is recognised by its identity.
+    #[test]
+    fn checkpoints_of_other_runs_are_told_apart() {
+        use crate::optimize::runner::testing::temp_dir;
+        use crate::optimize::{GaConfig, GeneticAlgorithm, OptimizeError};
+        let dir = temp_dir("cmaes-other");
+        let path = dir.join("ga.json");
+        let mut config = GaConfig::thesis(4);
+        config.max_generations = 3;
+        config.population_size = 10;
+        Runner::new(GeneticAlgorithm::new(config, 1).unwrap())
+            .with_checkpoint(&path)
+            .run(|x: &[f64]| Some(-sphere(x)))
+            .unwrap();
+        let err = Runner::<Cmaes>::resume(&path).err().unwrap();
+        assert!(matches!(err, OptimizeError::Json { .. }), "{err}");
+
+        let identity = |names: &[&str]| serde_json::json!({"method": "cmaes", "controls": names, "seed": 3});
+        let path = dir.join("cmaes.json");
+        let c = CmaesConfig::new(vec![0.5; 4], vec![0.1; 4]);
+        Runner::new(Cmaes::new(c, 3).unwrap())
+            .with_identity(identity(&["a", "b", "c", "d"]))
+            .with_checkpoint(&path)
+            .with_max_generations(3)
+            .run(|x: &[f64]| Some(-sphere(x)))
+            .unwrap();
+        let err = Runner::<Cmaes>::resume_checked(&path, &identity(&["a", "b", "c", "d", "e", "f", "g"])).err().unwrap();
+        let OptimizeError::Mismatch { differences, .. } = &err else { panic!("{err}") };
+        assert_eq!(
+            differences,
+            &vec![r#"controls: the checkpoint has ["a","b","c","d"], this run ["a","b","c","d","e","f","g"]"#.to_string()]
+        );
+        assert!(Runner::<Cmaes>::resume_checked(&path, &identity(&["a", "b", "c", "d"])).is_ok());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn random_edits_of_a_checkpoint_never_panic() {
+        use crate::optimize::runner::testing::{fuzz, temp_dir};
+        let dir = temp_dir("cmaes-fuzz");
+        let ipop = cmaes_checkpoint(&dir, RestartRegime::Ipop, 5);
+        fuzz::<Cmaes>(&ipop, &dir, 200, 3);
+        let bipop = cmaes_checkpoint(&dir, RestartRegime::Bipop, 5);
+        assert!(bipop["optimizer"]["small"].as_bool().unwrap());
+        fuzz::<Cmaes>(&bipop, &dir, 200, 4);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// λ never grows past MAX_POPULATION: the restart that would pass it
+    /// finishes the optimiser instead.
+    #[test]
+    fn restarts_stop_at_the_population_cap() {
+        let mut c = CmaesConfig::new(vec![1.0; 2], vec![0.5; 2]);
+        c.population_size = Some(crate::optimize::MAX_POPULATION / 2 + 1);
+        c.max_restarts = 5;
+        c.tol_fun = 1e300;
+        let mut runner = Runner::new(Cmaes::new(c, 0).unwrap()).with_direction(Direction::Minimize);
+        let report = runner.run(|x: &[f64]| Some(sphere(x))).unwrap();
+        let StopReason::Finished(reason) = report.stop_reason else { panic!("{:?}", report.stop_reason) };
+        assert!(reason.contains("would exceed the cap"), "{reason}");
+        assert_eq!(runner.optimizer().runs().len(), 1);
     }
 
     #[test]

@@ -726,6 +726,87 @@ mod tests {
         crate::optimize::assert_same_on_any_thread_count(|seed| run_ga(seed, 80), 99);
     }
 
+    /// A checkpoint of 6 generations of a small bounded GA.
+    fn ga_checkpoint(dir: &std::path::Path) -> serde_json::Value {
+        let mut config = GaConfig::thesis(4);
+        config.max_generations = 30;
+        config.population_size = 20;
+        config.bounds = Some(Bounds::uniform(4, 0.0, 0.3).unwrap());
+        let path = dir.join("ga.json");
+        Runner::new(GeneticAlgorithm::new(config, 11).unwrap())
+            .with_checkpoint(&path)
+            .with_max_generations(6)
+            .run(|x: &[f64]| (x[1] < 0.2).then(|| peak(x)))
+            .unwrap();
+        crate::optimize::runner::testing::load(&path)
+    }
+
+    #[test]
+    fn tampered_checkpoints_are_located_errors() {
+        use crate::optimize::runner::testing::{assert_invalid, temp_dir};
+        use serde_json::json;
+        let dir = temp_dir("ga-tamper");
+        let original = ga_checkpoint(&dir);
+        let check = |field: &str, edit: &dyn Fn(&mut serde_json::Value)| {
+            assert_invalid::<GeneticAlgorithm>(&original, &dir, field, |j| edit(&mut j["optimizer"]));
+        };
+        check("optimizer.config.bounds", &|o| {
+            o["config"]["bounds"]["lower"][2] = json!("0.5");
+        });
+        check("optimizer.config.bounds", &|o| {
+            o["config"]["bounds"]["upper"].as_array_mut().unwrap().pop();
+        });
+        check("optimizer.config.bounds", &|o| o["config"]["bounds"]["lower"][0] = json!("NaN"));
+        check("optimizer.config.init_lower", &|o| {
+            o["config"]["init_lower"].as_array_mut().unwrap().pop();
+        });
+        check("optimizer.config.init_lower, init_upper", &|o| o["config"]["init_upper"][1] = json!("-1"));
+        check("optimizer.config.population_size", &|o| {
+            o["config"]["population_size"] = json!(1_000_000_000_000u64);
+        });
+        check("optimizer.population", &|o| o["config"]["population_size"] = json!(21));
+        check("optimizer.config.population_size", &|o| o["config"]["population_size"] = json!(0));
+        check("optimizer.config.max_generations", &|o| o["config"]["max_generations"] = json!(0));
+        check("optimizer.config.mutation_steps", &|o| o["config"]["mutation_steps"][1] = json!("NaN"));
+        check("optimizer.config.mutation_steps", &|o| o["config"]["mutation_steps"][2] = json!("-0.001"));
+        check("optimizer.config.shift_fraction", &|o| o["config"]["shift_fraction"] = json!("0"));
+        check("optimizer.generation", &|o| o["generation"] = json!(0));
+        check("optimizer.generation", &|o| o["generation"] = json!(32));
+        check("optimizer.population", &|o| {
+            o["population"].as_array_mut().unwrap().pop();
+        });
+        check("optimizer.population[3]", &|o| {
+            o["population"][3].as_array_mut().unwrap().pop();
+        });
+        check("optimizer.population[3][1]", &|o| o["population"][3][1] = json!("NaN"));
+        check("optimizer.population[4]", &|o| o["population"][4][0] = json!("-0.5"));
+        // The runner's own state, with this optimiser's dimension.
+        testing_runner_state(&original, &dir);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    fn testing_runner_state(original: &serde_json::Value, dir: &std::path::Path) {
+        use crate::optimize::runner::testing::assert_invalid;
+        use serde_json::json;
+        let check = |field: &str, edit: &dyn Fn(&mut serde_json::Value)| {
+            assert_invalid::<GeneticAlgorithm>(original, dir, field, |j| edit(&mut j["state"]));
+        };
+        check("state.best.objective", &|s| s["best"]["objective"] = json!("1e300"));
+        check("state.best.objective", &|s| s["best"]["objective"] = json!("NaN"));
+        check("state.best.x", &|s| {
+            s["best"]["x"].as_array_mut().unwrap().pop();
+        });
+        check("state.failures", &|s| s["failures"] = json!(s["evaluations"].as_u64().unwrap() + 1));
+    }
+
+    #[test]
+    fn random_edits_of_a_checkpoint_never_panic() {
+        let dir = crate::optimize::runner::testing::temp_dir("ga-fuzz");
+        let original = ga_checkpoint(&dir);
+        crate::optimize::runner::testing::fuzz::<GeneticAlgorithm>(&original, &dir, 300, 2);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn resume_after_kill_matches_uninterrupted_run() {
         let dir = std::env::temp_dir().join(format!("gsim-ga-resume-{}", std::process::id()));

@@ -1106,6 +1106,7 @@ pub(crate) mod testing {
                 panic!("case {case} ({what}): its next generation does not resume: {e}");
             }
         }
+        eprintln!("{cases} edits: {refused} refused, {ran} resumed and ran");
         assert!(refused > 0 && ran > 0, "{refused} refused, {ran} ran");
     }
 }
