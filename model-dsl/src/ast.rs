@@ -129,6 +129,11 @@ pub enum ExprKind {
     Neg(Box<Expr>),
     /// `a op b`.
     Binary(BinOp, Box<Expr>, Box<Expr>),
+    /// `a op b op c ...`: three or more operands joined by `+`/`-` or by
+    /// `*`/`/` (one precedence level, left to right). Kept flat rather than
+    /// as nested [`ExprKind::Binary`], so that the sums of generated models
+    /// (thousands of terms) are no deeper than they are written.
+    Chain(Box<Expr>, Vec<(BinOp, Expr)>),
     /// `f(args)`.
     Call(Name, Vec<Arg>),
     /// `[a, b; c, d]`.

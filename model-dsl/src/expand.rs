@@ -135,6 +135,9 @@ fn expr(e: &Expr, env: &Env, d: &mut Diagnostics) -> Expr {
         ExprKind::Derivative(n, o) => ExprKind::Derivative(name(n, env, d), *o),
         ExprKind::Neg(x) => ExprKind::Neg(Box::new(expr(x, env, d))),
         ExprKind::Binary(op, x, y) => ExprKind::Binary(*op, Box::new(expr(x, env, d)), Box::new(expr(y, env, d))),
+        ExprKind::Chain(x, rest) => {
+            ExprKind::Chain(Box::new(expr(x, env, d)), rest.iter().map(|(op, y)| (*op, expr(y, env, d))).collect())
+        }
         ExprKind::Call(n, args) => ExprKind::Call(name(n, env, d), args.iter().map(|a| arg(a, env, d)).collect()),
         ExprKind::Matrix(rows) => {
             ExprKind::Matrix(rows.iter().map(|r| r.iter().map(|x| expr(x, env, d)).collect()).collect())

@@ -12,6 +12,7 @@ pub mod ast;
 mod check;
 pub mod diag;
 pub mod expand;
+pub mod limits;
 pub mod load;
 pub mod model;
 pub mod parse;

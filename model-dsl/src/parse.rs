@@ -6,10 +6,11 @@ use crate::ast::*;
 use crate::diag::{Diagnostic, Diagnostics};
 use crate::source::{FileId, Span};
 use crate::split::{Piece, split};
+use crate::limits::{MAX_NESTING, too_deep as too_deep_message};
 use pest::Parser as _;
-use pest::iterators::Pair;
-use pest::pratt_parser::{Assoc, Op, PrattParser};
-use std::sync::OnceLock;
+use pest::iterators::{Pair, Pairs};
+use std::cell::RefCell;
+use std::iter::Peekable;
 
 mod grammar {
     #![allow(missing_docs, unreachable_pub)]
@@ -40,7 +41,11 @@ fn parse_pieces(file: FileId, text: &str, pieces: &[Piece], diags: &mut Diagnost
                 let mut inner = Vec::new();
                 parse_pieces(file, text, body, diags, &mut inner);
                 let (s, e) = *header;
-                let cx = Cx { file, base: s };
+                let cx = Cx::new(file, s);
+                if let Some(at) = too_deep_at(&text[s..e]) {
+                    diags.error(Span::new(file, s + at, s + at + 1), too_deep_message());
+                    continue;
+                }
                 match GModelParser::parse(Rule::for_input, &text[s..e]) {
                     Ok(mut pairs) => {
                         let h = pairs.next().expect("for_input has a header");
@@ -49,6 +54,9 @@ fn parse_pieces(file: FileId, text: &str, pieces: &[Piece], diags: &mut Diagnost
                         let var = it.next().expect("loop variable").as_str().to_string();
                         let lo = cx.int_expr(it.next().expect("lo"));
                         let hi = cx.int_expr(it.next().expect("hi"));
+                        if !cx.finish(diags) {
+                            continue;
+                        }
                         out.push(Stmt {
                             kind: StmtKind::For { var, lo, hi, body: inner },
                             span: Span::new(file, s, e),
@@ -64,9 +72,15 @@ fn parse_pieces(file: FileId, text: &str, pieces: &[Piece], diags: &mut Diagnost
 
 fn parse_statement(file: FileId, text: &str, s: usize, e: usize, diags: &mut Diagnostics) -> Option<Stmt> {
     let src = &text[s..e];
+    // Pest recurses once per bracket: a statement nested deeper than the
+    // checker accepts is refused before pest sees it.
+    if let Some(at) = too_deep_at(src) {
+        diags.error(Span::new(file, s + at, s + at + 1), too_deep_message());
+        return None;
+    }
     match GModelParser::parse(Rule::statement_input, src) {
         Ok(pairs) => {
-            let cx = Cx { file, base: s };
+            let cx = Cx::new(file, s);
             let mut redefine = false;
             let mut stmt = None;
             for p in pairs {
@@ -77,6 +91,9 @@ fn parse_statement(file: FileId, text: &str, s: usize, e: usize, diags: &mut Dia
                 }
             }
             let kind = stmt.expect("a statement parsed");
+            if !cx.finish(diags) {
+                return None;
+            }
             Some(Stmt { kind, span: Span::new(file, s, e), redefine })
         }
         Err(err) => {
@@ -146,6 +163,39 @@ fn report_syntax(file: FileId, base: usize, src: &str, err: pest::error::Error<R
     diags.push(d);
 }
 
+/// Byte offset in `src` of the first bracket that opens more than
+/// [`MAX_NESTING`] levels (outside strings and comments), if any.
+fn too_deep_at(src: &str) -> Option<usize> {
+    let bytes = src.as_bytes();
+    let mut depth = 0usize;
+    let mut i = 0;
+    while i < bytes.len() {
+        match bytes[i] {
+            b'"' => {
+                i += 1;
+                while i < bytes.len() && bytes[i] != b'"' && bytes[i] != b'\n' {
+                    i += 1;
+                }
+            }
+            b'%' => {
+                while i < bytes.len() && bytes[i] != b'\n' {
+                    i += 1;
+                }
+            }
+            b'(' | b'[' | b'{' => {
+                depth += 1;
+                if depth > MAX_NESTING {
+                    return Some(i);
+                }
+            }
+            b')' | b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+        i += 1;
+    }
+    None
+}
+
 /// Byte offset of the innermost bracket of `src` left open at its end (outside
 /// strings and comments), if any.
 fn unclosed_bracket(src: &str) -> Option<usize> {
@@ -181,6 +231,13 @@ fn unclosed_bracket(src: &str) -> Option<usize> {
         i += 1;
     }
     stack.last().map(|(at, _)| *at)
+}
+
+/// Operators of one `int_expr` (`a + b - c`: its operators are pairs of
+/// their own) or `int_term` (`a * b`: only the operands are pairs).
+fn int_operators(p: &Pair<'_, Rule>) -> usize {
+    let n = p.clone().into_inner().count();
+    if p.as_rule() == Rule::int_expr { n.saturating_sub(1) / 2 } else { n.saturating_sub(1) }
 }
 
 fn join_or(items: &[&str]) -> String {
@@ -235,21 +292,27 @@ fn autolev_hint(src: &str) -> Option<&'static str> {
     })
 }
 
-fn pratt() -> &'static PrattParser<Rule> {
-    static P: OnceLock<PrattParser<Rule>> = OnceLock::new();
-    P.get_or_init(|| {
-        PrattParser::new()
-            .op(Op::infix(Rule::add, Assoc::Left) | Op::infix(Rule::sub, Assoc::Left))
-            .op(Op::infix(Rule::mul, Assoc::Left) | Op::infix(Rule::div, Assoc::Left))
-            .op(Op::prefix(Rule::neg) | Op::prefix(Rule::pos))
-            .op(Op::infix(Rule::pow, Assoc::Right))
-    })
-}
-
 /// Conversion context: the file and the byte offset of the statement.
 struct Cx {
     file: FileId,
     base: usize,
+    /// Problems found while converting (nesting, overlong integer expressions):
+    /// the statement is dropped when there are any.
+    errors: RefCell<Vec<Diagnostic>>,
+}
+
+impl Cx {
+    fn new(file: FileId, base: usize) -> Cx {
+        Cx { file, base, errors: RefCell::new(Vec::new()) }
+    }
+
+    /// Moves the conversion errors into `diags`; whether there were none.
+    fn finish(self, diags: &mut Diagnostics) -> bool {
+        let errors = self.errors.into_inner();
+        let ok = errors.is_empty();
+        errors.into_iter().for_each(|d| diags.push(d));
+        ok
+    }
 }
 
 impl Cx {
@@ -291,7 +354,7 @@ impl Cx {
                         for part in parts {
                             match part.as_rule() {
                                 Rule::unit => unit = Some(self.unit(part)),
-                                _ => value = Some(self.expr(part)),
+                                _ => value = Some(self.expr0(part)),
                             }
                         }
                         DeclItem { name, unit, value }
@@ -306,13 +369,13 @@ impl Cx {
             Rule::inertia_stmt => {
                 let _kw = it.next();
                 let body = self.name(it.next().expect("body"));
-                StmtKind::Inertia { body, values: it.map(|e| self.expr(e)).collect() }
+                StmtKind::Inertia { body, values: it.map(|e| self.expr0(e)).collect() }
             }
             Rule::lock_stmt => {
                 let _kw = it.next();
                 let name = self.name(it.next().expect("name"));
-                let speed = self.expr(it.next().expect("speed"));
-                let value = self.expr(it.next().expect("value"));
+                let speed = self.expr0(it.next().expect("speed"));
+                let value = self.expr0(it.next().expect("value"));
                 let _held = it.next();
                 let _by = it.next();
                 let held_by = self.name(it.next().expect("input"));
@@ -335,7 +398,7 @@ impl Cx {
                     it.map(|item| {
                         let mut parts = item.into_inner();
                         let name = self.name(parts.next().expect("name"));
-                        (name, parts.next().map(|e| self.expr(e)))
+                        (name, parts.next().map(|e| self.expr0(e)))
                     })
                     .collect(),
                 )
@@ -353,8 +416,8 @@ impl Cx {
             Rule::constrain_stmt => {
                 let _kw = it.next();
                 let name = self.name(it.next().expect("name"));
-                let lhs = self.expr(it.next().expect("lhs"));
-                let rhs = self.expr(it.next().expect("rhs"));
+                let lhs = self.expr0(it.next().expect("lhs"));
+                let rhs = self.expr0(it.next().expect("rhs"));
                 let frame = it.nth(1).map(|f| self.name(f));
                 StmtKind::Constrain { name, lhs, rhs, frame }
             }
@@ -370,17 +433,17 @@ impl Cx {
             }
             Rule::command_stmt => {
                 let name = self.name(it.next().expect("command"));
-                StmtKind::Command { name, args: it.map(|a| self.arg(a)).collect() }
+                StmtKind::Command { name, args: it.map(|a| self.arg(a, 0)).collect() }
             }
             Rule::kindiff_stmt => {
                 let d = it.next().expect("derivative");
                 let (coord, order) = self.deriv(d);
-                StmtKind::Kindiff { coord, order, value: self.expr(it.next().expect("value")) }
+                StmtKind::Kindiff { coord, order, value: self.expr0(it.next().expect("value")) }
             }
             Rule::vector_assign | Rule::dyadic_assign => {
                 let lhs = it.next().expect("lhs");
                 let name = self.name(lhs.into_inner().next().expect("name"));
-                let value = self.expr(it.next().expect("value"));
+                let value = self.expr0(it.next().expect("value"));
                 let a = Assign { name, value };
                 if rule == Rule::vector_assign { StmtKind::AssignVector(a) } else { StmtKind::AssignDyadic(a) }
             }
@@ -395,17 +458,18 @@ impl Cx {
 
     fn assign_parts(&self, mut it: pest::iterators::Pairs<'_, Rule>) -> Assign {
         let name = self.name(it.next().expect("name"));
-        let value = self.expr(it.next().expect("value"));
+        let value = self.expr0(it.next().expect("value"));
         Assign { name, value }
     }
 
-    fn arg(&self, p: Pair<'_, Rule>) -> Arg {
+    fn arg(&self, p: Pair<'_, Rule>, depth: usize) -> Arg {
         match p.as_rule() {
             Rule::kwarg => {
-                let a = self.assign(p);
-                Arg { keyword: Some(a.name), value: a.value }
+                let mut it = p.into_inner();
+                let name = self.name(it.next().expect("name"));
+                Arg { keyword: Some(name), value: self.expr(it.next().expect("value"), depth) }
             }
-            _ => Arg { keyword: None, value: self.expr(p) },
+            _ => Arg { keyword: None, value: self.expr(p, depth) },
         }
     }
 
@@ -443,6 +507,16 @@ impl Cx {
 
     fn int_expr(&self, p: Pair<'_, Rule>) -> IntExpr {
         match p.as_rule() {
+            Rule::int_expr | Rule::int_term if int_operators(&p) > MAX_NESTING => {
+                // Folded into a left-deep tree below: a flat but overlong
+                // expression would be as deep as it is long.
+                let span = self.span(&p);
+                self.errors.borrow_mut().push(Diagnostic::error(
+                    span,
+                    format!("integer expression is too long (more than {MAX_NESTING} operators)"),
+                ));
+                IntExpr::Lit(0)
+            }
             Rule::int_expr => {
                 let mut it = p.into_inner();
                 let mut acc = self.int_expr(it.next().expect("term"));
@@ -491,37 +565,124 @@ impl Cx {
         UnitExpr { factors, span }
     }
 
-    fn expr(&self, p: Pair<'_, Rule>) -> Expr {
+    /// An expression, nested `depth` levels deep in its statement. Pest hands
+    /// over the operands and operators of one expression as a flat list;
+    /// sums and products are kept flat ([`ExprKind::Chain`]) and the rest is
+    /// folded without recursion, so only brackets, signs and `^` nest, and
+    /// those count against [`MAX_NESTING`].
+    fn expr(&self, p: Pair<'_, Rule>, depth: usize) -> Expr {
         let span = self.span(&p);
-        let file = self.file;
-        let mut e = pratt()
-            .map_primary(|prim| self.primary(prim))
-            .map_prefix(|op, rhs| {
-                let s = self.span(&op).to(rhs.span);
-                match op.as_rule() {
-                    Rule::neg => Expr { kind: ExprKind::Neg(Box::new(rhs)), span: s },
-                    _ => Expr { kind: rhs.kind, span: s },
-                }
-            })
-            .map_infix(|lhs, op, rhs| {
-                let op = match op.as_rule() {
-                    Rule::add => BinOp::Add,
-                    Rule::sub => BinOp::Sub,
-                    Rule::mul => BinOp::Mul,
-                    Rule::div => BinOp::Div,
-                    _ => BinOp::Pow,
-                };
-                let s = Span { file, start: lhs.span.start, end: rhs.span.end };
-                Expr { kind: ExprKind::Binary(op, Box::new(lhs), Box::new(rhs)), span: s }
-            })
-            .parse(p.into_inner());
-        if matches!(e.kind, ExprKind::Binary(..) | ExprKind::Neg(..)) {
+        let mut pairs = p.into_inner().peekable();
+        let first = self.product(&mut pairs, depth);
+        let mut rest = Vec::new();
+        while let Some(op) = pairs.next() {
+            let op = if op.as_rule() == Rule::sub { BinOp::Sub } else { BinOp::Add };
+            rest.push((op, self.product(&mut pairs, depth)));
+        }
+        let mut e = self.join(first, rest);
+        if matches!(e.kind, ExprKind::Binary(..) | ExprKind::Neg(..) | ExprKind::Chain(..)) {
             e.span = span;
         }
         e
     }
 
-    fn primary(&self, p: Pair<'_, Rule>) -> Expr {
+    /// `a * b / c ...`: operands joined by `*` and `/`.
+    fn product<'i>(&self, pairs: &mut Peekable<Pairs<'i, Rule>>, depth: usize) -> Expr {
+        let first = self.factor(pairs, depth);
+        let mut rest = Vec::new();
+        while let Some(op) = pairs.peek().map(Pair::as_rule) {
+            let op = match op {
+                Rule::mul => BinOp::Mul,
+                Rule::div => BinOp::Div,
+                _ => break,
+            };
+            pairs.next();
+            rest.push((op, self.factor(pairs, depth)));
+        }
+        self.join(first, rest)
+    }
+
+    /// One operand or a binary node for two, a chain for more.
+    fn join(&self, first: Expr, mut rest: Vec<(BinOp, Expr)>) -> Expr {
+        match rest.len() {
+            0 => first,
+            1 => {
+                let (op, rhs) = rest.pop().expect("one operand");
+                let span = Span { file: self.file, start: first.span.start, end: rhs.span.end };
+                Expr { kind: ExprKind::Binary(op, Box::new(first), Box::new(rhs)), span }
+            }
+            _ => {
+                let end = rest.last().map_or(first.span.end, |(_, e)| e.span.end);
+                let span = Span { file: self.file, start: first.span.start, end };
+                Expr { kind: ExprKind::Chain(Box::new(first), rest), span }
+            }
+        }
+    }
+
+    /// Signs and a `^` chain: `-a ^ -b ^ c` is `-(a ^ (-(b ^ c)))` (`^` binds
+    /// tighter than a sign, and to the right), as in Autolev.
+    fn factor<'i>(&self, pairs: &mut Peekable<Pairs<'i, Rule>>, depth: usize) -> Expr {
+        let mut segments: Vec<(Vec<Pair<'i, Rule>>, Option<Pair<'i, Rule>>)> = Vec::new();
+        let mut levels = depth;
+        let mut too_deep: Option<Span> = None;
+        loop {
+            let mut prefixes = Vec::new();
+            while pairs.peek().is_some_and(|p| matches!(p.as_rule(), Rule::neg | Rule::pos)) {
+                let op = pairs.next().expect("peeked");
+                levels += 1;
+                if levels > MAX_NESTING && too_deep.is_none() {
+                    too_deep = Some(self.span(&op));
+                }
+                prefixes.push(op);
+            }
+            segments.push((prefixes, pairs.next()));
+            if pairs.peek().is_some_and(|p| p.as_rule() == Rule::pow) {
+                let op = pairs.next().expect("peeked");
+                levels += 1;
+                if levels > MAX_NESTING && too_deep.is_none() {
+                    too_deep = Some(self.span(&op));
+                }
+                continue;
+            }
+            break;
+        }
+        if let Some(at) = too_deep {
+            self.errors.borrow_mut().push(Diagnostic::error(at, too_deep_message()));
+            return Expr { kind: ExprKind::Number(0.0), span: at };
+        }
+        let mut acc: Option<Expr> = None;
+        for (prefixes, prim) in segments.into_iter().rev() {
+            let atom = match prim {
+                Some(p) => self.primary(p, levels),
+                // The grammar puts an operand after every operator.
+                None => Expr { kind: ExprKind::Number(0.0), span: Span::new(self.file, self.base, self.base) },
+            };
+            let mut e = match acc.take() {
+                None => atom,
+                Some(rhs) => {
+                    let span = Span { file: self.file, start: atom.span.start, end: rhs.span.end };
+                    Expr { kind: ExprKind::Binary(BinOp::Pow, Box::new(atom), Box::new(rhs)), span }
+                }
+            };
+            for op in prefixes.into_iter().rev() {
+                let span = self.span(&op).to(e.span);
+                e = match op.as_rule() {
+                    Rule::neg => Expr { kind: ExprKind::Neg(Box::new(e)), span },
+                    _ => Expr { kind: e.kind, span },
+                };
+            }
+            acc = Some(e);
+        }
+        acc.expect("at least one operand")
+    }
+
+    /// An expression at the top of a statement.
+    fn expr0(&self, p: Pair<'_, Rule>) -> Expr {
+        self.expr(p, 0)
+    }
+
+    fn primary(&self, p: Pair<'_, Rule>, depth: usize) -> Expr {
+        let depth = depth + 1;
         let span = self.span(&p);
         let kind = match p.as_rule() {
             Rule::zero_vec => ExprKind::ZeroVector,
@@ -537,7 +698,7 @@ impl Cx {
             Rule::call => {
                 let mut it = p.into_inner();
                 let name = self.name(it.next().expect("name"));
-                ExprKind::Call(name, it.map(|a| self.arg(a)).collect())
+                ExprKind::Call(name, it.map(|a| self.arg(a, depth)).collect())
             }
             Rule::dyad_name => ExprKind::Dyadic(self.name(p.into_inner().next().expect("name"))),
             Rule::vec_name => ExprKind::Vector(self.name(p.into_inner().next().expect("name"))),
@@ -546,16 +707,16 @@ impl Cx {
                 ExprKind::Derivative(n, o)
             }
             Rule::name => ExprKind::Name(self.name(p)),
-            Rule::paren => return self.expr(p.into_inner().next().expect("inner")),
+            Rule::paren => return self.expr(p.into_inner().next().expect("inner"), depth),
             Rule::matrix => ExprKind::Matrix(
-                p.into_inner().map(|row| row.into_inner().map(|e| self.expr(e)).collect()).collect(),
+                p.into_inner().map(|row| row.into_inner().map(|e| self.expr(e, depth)).collect()).collect(),
             ),
             Rule::set_lit => ExprKind::Set(p.into_inner().map(|n| self.name(n)).collect()),
             Rule::string => {
                 let s = p.as_str();
                 ExprKind::Str(s[1..s.len() - 1].to_string())
             }
-            Rule::expr => return self.expr(p),
+            Rule::expr => return self.expr(p, depth),
             r => unreachable!("primary {r:?}"),
         };
         Expr { kind, span }
@@ -626,10 +787,18 @@ end
     fn precedence_and_associativity() {
         let (s, _) = parse("X = -a^2*b + c/d/e");
         let StmtKind::AssignScalar(a) = &s[0].kind else { panic!() };
-        // ((-(a^2))*b) + ((c/d)/e)
+        // ((-(a^2))*b) + (c/d/e), the last a flat chain
         let ExprKind::Binary(BinOp::Add, l, r) = &a.value.kind else { panic!("{:?}", a.value) };
-        assert!(matches!(&l.kind, ExprKind::Binary(BinOp::Mul, n, _) if matches!(n.kind, ExprKind::Neg(_))));
-        assert!(matches!(&r.kind, ExprKind::Binary(BinOp::Div, c, _) if matches!(c.kind, ExprKind::Binary(BinOp::Div, ..))));
+        assert!(matches!(&l.kind, ExprKind::Binary(BinOp::Mul, n, _) if matches!(&n.kind, ExprKind::Neg(p) if matches!(p.kind, ExprKind::Binary(BinOp::Pow, ..)))));
+        assert!(matches!(&r.kind, ExprKind::Chain(c, rest) if matches!(c.kind, ExprKind::Name(_)) && rest.len() == 2 && rest.iter().all(|(op, _)| *op == BinOp::Div)));
+        // Signs and powers: `a^-b^c` is `a^(-(b^c))`; `2*-3*4` is a chain of
+        // three with the sign on its operand.
+        let (s, _) = parse("X = a^-b^c\nY = 2*-3*4");
+        let StmtKind::AssignScalar(a) = &s[0].kind else { panic!() };
+        let ExprKind::Binary(BinOp::Pow, _, r) = &a.value.kind else { panic!("{:?}", a.value) };
+        assert!(matches!(&r.kind, ExprKind::Neg(p) if matches!(p.kind, ExprKind::Binary(BinOp::Pow, ..))), "{r:?}");
+        let StmtKind::AssignScalar(a) = &s[1].kind else { panic!() };
+        assert!(matches!(&a.value.kind, ExprKind::Chain(_, rest) if matches!(rest[0].1.kind, ExprKind::Neg(_))), "{:?}", a.value);
     }
 
     #[test]

@@ -7,6 +7,7 @@
 //! pest grammar only ever sees one statement.
 
 use crate::diag::Diagnostics;
+use crate::limits::{MAX_NESTING, too_deep};
 use crate::source::{FileId, Span};
 
 /// One piece of a file.
@@ -24,11 +25,27 @@ pub(crate) fn split(file: FileId, text: &str, diags: &mut Diagnostics) -> Vec<Pi
     let lines = logical_lines(text);
     let mut stack: Vec<((usize, usize), Vec<Piece>)> = Vec::new();
     let mut top: Vec<Piece> = Vec::new();
+    // `for` blocks opened beyond the nesting limit: skipped, with their
+    // bodies, up to their `end` (one error for the outermost of them).
+    let mut skipped = 0usize;
     for (start, end) in lines {
         let s = &text[start..end];
         let word = first_word(s);
         if word == "for" {
+            if skipped > 0 || stack.len() >= MAX_NESTING {
+                if skipped == 0 {
+                    diags.error(Span::new(file, start, start + 3), too_deep());
+                }
+                skipped += 1;
+                continue;
+            }
             stack.push(((start, end), Vec::new()));
+            continue;
+        }
+        if skipped > 0 {
+            if s == "end" {
+                skipped -= 1;
+            }
             continue;
         }
         if s == "end" {

@@ -574,25 +574,13 @@ pub(crate) fn literal_value(e: &AstExpr) -> Result<(f64, Dims), String> {
             let (v, d) = literal_value(x)?;
             (-v, d)
         }
-        ExprKind::Binary(op, a, b) => {
-            let (x, dx) = literal_value(a)?;
-            let (y, dy) = literal_value(b)?;
-            match op {
-                BinOp::Add | BinOp::Sub => {
-                    if dx != dy {
-                        return Err(format!("units don't match: {dx} and {dy}"));
-                    }
-                    (if *op == BinOp::Add { x + y } else { x - y }, dx)
-                }
-                BinOp::Mul => (x * y, dx.mul(dy)),
-                BinOp::Div => (x / y, dx.div(dy)),
-                BinOp::Pow => {
-                    if !dy.is_none() || y.fract() != 0.0 {
-                        return Err("a power in a literal needs an integer exponent".to_string());
-                    }
-                    (x.powf(y), dx.powi(y as i32).ok_or("exponent too large")?)
-                }
+        ExprKind::Binary(op, a, b) => literal_op(*op, literal_value(a)?, literal_value(b)?)?,
+        ExprKind::Chain(first, rest) => {
+            let mut acc = literal_value(first)?;
+            for (op, b) in rest {
+                acc = literal_op(*op, acc, literal_value(b)?)?;
             }
+            acc
         }
         _ => {
             return Err(
@@ -603,12 +591,33 @@ pub(crate) fn literal_value(e: &AstExpr) -> Result<(f64, Dims), String> {
     })
 }
 
+/// One operation of a literal.
+fn literal_op(op: BinOp, (x, dx): (f64, Dims), (y, dy): (f64, Dims)) -> Result<(f64, Dims), String> {
+    Ok(match op {
+        BinOp::Add | BinOp::Sub => {
+            if dx != dy {
+                return Err(format!("units don't match: {dx} and {dy}"));
+            }
+            (if op == BinOp::Add { x + y } else { x - y }, dx)
+        }
+        BinOp::Mul => (x * y, dx.mul(dy)),
+        BinOp::Div => (x / y, dx.div(dy)),
+        BinOp::Pow => {
+            if !dy.is_none() || y.fract() != 0.0 {
+                return Err("a power in a literal needs an integer exponent".to_string());
+            }
+            (x.powf(y), dx.powi(y as i32).ok_or("exponent too large")?)
+        }
+    })
+}
+
 /// Whether a literal is written with a unit anywhere.
 fn has_unit(e: &AstExpr) -> bool {
     match &e.kind {
         ExprKind::Quantity(..) => true,
         ExprKind::Neg(x) => has_unit(x),
         ExprKind::Binary(_, a, b) => has_unit(a) || has_unit(b),
+        ExprKind::Chain(a, rest) => has_unit(a) || rest.iter().any(|(_, b)| has_unit(b)),
         _ => false,
     }
 }

@@ -79,6 +79,7 @@ impl Checker<'_> {
                 other => return self.type_error(x.span, "a scalar, vector or dyadic", &other),
             }),
             ExprKind::Binary(op, a, b) => self.lower_binary(*op, a, b, e.span),
+            ExprKind::Chain(first, rest) => self.lower_chain(first, rest),
             ExprKind::Call(n, args) => self.lower_call(n, args, e.span),
             ExprKind::Matrix(rows) => {
                 let mut out = Vec::new();
@@ -427,6 +428,55 @@ impl Checker<'_> {
         let x = self.lower(a);
         let y = self.lower(b);
         let (x, y) = (x?, y?);
+        self.combine(op, x, y, (a.span, is_zero_literal(a)), b, span)
+    }
+
+    /// A chain `a op b op c ...` (one precedence level), combined left to
+    /// right exactly as nested binary operations would be, without recursion
+    /// per operand. Up to [`BALANCE_ABOVE`] operands the result is the same
+    /// left-leaning tree as `((a op b) op c) ...`; a longer one (generated
+    /// models sum thousands of terms) becomes a balanced tree of the same
+    /// value, so that nothing downstream recurses thousands of levels deep.
+    fn lower_chain(&mut self, first: &ast::Expr, rest: &[(BinOp, ast::Expr)]) -> Option<Value> {
+        let mut vals = Vec::with_capacity(rest.len() + 1);
+        let mut ok = true;
+        for e in std::iter::once(first).chain(rest.iter().map(|(_, e)| e)) {
+            match self.lower(e) {
+                Some(v) => vals.push(v),
+                None => ok = false,
+            }
+        }
+        if !ok {
+            return None;
+        }
+        let long = vals.len() > BALANCE_ABOVE;
+        let start = first.span;
+        let mut left_end = first.span.end;
+        let mut it = vals.iter();
+        let v0 = it.next()?;
+        let mut acc = if long { shallow(v0) } else { v0.clone() };
+        for ((op, b), v) in rest.iter().zip(it) {
+            let y = if long { shallow(v) } else { v.clone() };
+            let left = (Span { end: left_end, ..start }, left_end == first.span.end && is_zero_literal(first));
+            let span = Span { end: b.span.end, ..start };
+            acc = self.combine(*op, acc, y, left, b, span)?;
+            if long {
+                acc = shallow(&acc);
+            }
+            left_end = b.span.end;
+        }
+        if !long {
+            return Some(acc);
+        }
+        let ops: Vec<BinOp> = std::iter::once(BinOp::Add).chain(rest.iter().map(|(op, _)| *op)).collect();
+        Some(balanced_chain(vals, &ops, acc))
+    }
+
+    /// Type and unit rules of one binary operation on lowered operands; `a`
+    /// is the left operand's span and whether it is a literal `0`.
+    fn combine(&mut self, op: BinOp, x: Value, y: Value, a: (Span, bool), b: &ast::Expr, span: Span) -> Option<Value> {
+        let (a_span, a_zero) = a;
+        let a = SpanOnly { span: a_span };
         let mismatch = |c: &mut Self, dx: Dims, dy: Dims| {
             let (ta, tb) = (c.text(a.span), c.text(b.span));
             c.error(span, format!("units don't match: `{ta}` is in {dx} but `{tb}` is in {dy}"));
@@ -437,7 +487,7 @@ impl Checker<'_> {
                 let sub = op == BinOp::Sub;
                 match (x, y) {
                     (Value::Scalar(p, dp), Value::Scalar(q, dq)) => {
-                        let (za, zb) = (is_zero_literal(a), is_zero_literal(b));
+                        let (za, zb) = (a_zero, is_zero_literal(b));
                         if dp != dq && !za && !zb {
                             return mismatch(self, dp, dq);
                         }
@@ -783,6 +833,124 @@ impl Checker<'_> {
     }
 }
 
+/// Chains longer than this are lowered to balanced trees (see
+/// `lower_chain`); shorter ones keep the left-to-right tree of the text, so
+/// that hand-written models lower exactly as they always did.
+const BALANCE_ABOVE: usize = 64;
+
+/// Only a span: what `combine` needs of its left operand.
+struct SpanOnly {
+    span: Span,
+}
+
+/// A stand-in with the same kind and dimensions but a one-node expression, for
+/// checking a long chain's types and units without building its left-leaning
+/// tree. The zero vector stays itself: it fits any unit.
+fn shallow(v: &Value) -> Value {
+    match v {
+        Value::Scalar(_, d) => Value::Scalar(Expr::Num(1.0), *d),
+        Value::Vector(VecExpr::Zero, d) => Value::Vector(VecExpr::Zero, *d),
+        Value::Vector(_, d) => Value::Vector(VecExpr::Basis(FrameId(0), 0), *d),
+        Value::Dyadic(_, d) => Value::Dyadic(DyadExpr::Named(DyadicId(0)), *d),
+        Value::Matrix(_) => Value::Matrix(Vec::new()),
+        other => other.clone(),
+    }
+}
+
+/// The balanced tree of a long chain whose types and units have been checked
+/// (`checked` is the stand-in result, for its kind and dimensions). `ops[k]`
+/// joins operand `k` to those before it (`ops[0]` is ignored).
+fn balanced_chain(vals: Vec<Value>, ops: &[BinOp], checked: Value) -> Value {
+    let sum = matches!(ops.get(1), Some(BinOp::Add | BinOp::Sub));
+    if sum {
+        // Checked: every operand is of the result's kind.
+        match checked {
+            Value::Scalar(_, d) => {
+                let terms: Vec<(bool, Expr)> = vals
+                    .into_iter()
+                    .zip(ops)
+                    .map(|(v, op)| (*op == BinOp::Sub, if let Value::Scalar(e, _) = v { e } else { Expr::Num(0.0) }))
+                    .collect();
+                Value::Scalar(balance(terms, &|a, b| Expr::Add(Box::new(a), Box::new(b)), &|a, b| Expr::Sub(Box::new(a), Box::new(b))), d)
+            }
+            Value::Vector(_, d) => {
+                let terms: Vec<(bool, VecExpr)> = vals
+                    .into_iter()
+                    .zip(ops)
+                    .map(|(v, op)| (*op == BinOp::Sub, if let Value::Vector(e, _) = v { e } else { VecExpr::Zero }))
+                    .collect();
+                let add = |a, b| VecExpr::Add(Box::new(a), Box::new(b));
+                let sub = |a, b| VecExpr::Sub(Box::new(a), Box::new(b));
+                Value::Vector(balance(terms, &add, &sub), d)
+            }
+            Value::Dyadic(_, d) => {
+                let terms: Vec<(bool, DyadExpr)> = vals
+                    .into_iter()
+                    .zip(ops)
+                    .map(|(v, op)| {
+                        let e = if let Value::Dyadic(e, _) = v { e } else { DyadExpr::Named(DyadicId(0)) };
+                        (*op == BinOp::Sub, e)
+                    })
+                    .collect();
+                let add = |a, b| DyadExpr::Add(Box::new(a), Box::new(b));
+                let sub = |a, b| DyadExpr::Sub(Box::new(a), Box::new(b));
+                Value::Dyadic(balance(terms, &add, &sub), d)
+            }
+            other => other,
+        }
+    } else {
+        // A checked product has at most one vector or dyadic factor, never a
+        // divisor: the scalars' product (balanced) scales it.
+        let mut scalars: Vec<(bool, Expr)> = Vec::new();
+        let mut other = None;
+        for (v, op) in vals.into_iter().zip(ops) {
+            match v {
+                Value::Scalar(e, _) => {
+                    if scalars.is_empty() && *op == BinOp::Div {
+                        scalars.push((false, Expr::Num(1.0)));
+                    }
+                    scalars.push((*op == BinOp::Div, e));
+                }
+                v => other = Some(v),
+            }
+        }
+        let mul = |a, b| Expr::Mul(Box::new(a), Box::new(b));
+        let div = |a, b| Expr::Div(Box::new(a), Box::new(b));
+        let s = if scalars.is_empty() { Expr::Num(1.0) } else { balance(scalars, &mul, &div) };
+        match (other, checked) {
+            (Some(Value::Vector(v, _)), Value::Vector(_, d)) => Value::Vector(VecExpr::Scale(Box::new(s), Box::new(v)), d),
+            (Some(Value::Dyadic(v, _)), Value::Dyadic(_, d)) => Value::Dyadic(DyadExpr::Scale(Box::new(s), Box::new(v)), d),
+            (_, Value::Scalar(_, d)) => Value::Scalar(s, d),
+            (_, checked) => checked,
+        }
+    }
+}
+
+/// `t0 ± t1 ± t2 ...` (or `* /`) as a tree of depth log2(n): `terms[k].0` says
+/// whether term `k` is subtracted (divided); the first term's flag is
+/// ignored. Splitting at a subtracted term flips the signs after it:
+/// `L - (t_m + ...)` with every later sign reversed.
+fn balance<T>(terms: Vec<(bool, T)>, add: &dyn Fn(T, T) -> T, sub: &dyn Fn(T, T) -> T) -> T {
+    fn go<T>(terms: &mut Vec<Option<T>>, flags: &[bool], lo: usize, hi: usize, flip: bool, add: &dyn Fn(T, T) -> T, sub: &dyn Fn(T, T) -> T) -> T {
+        if hi - lo == 1 {
+            return terms[lo].take().expect("each term used once");
+        }
+        let mid = lo + (hi - lo) / 2;
+        let left = go(terms, flags, lo, mid, flip, add, sub);
+        if flags[mid] != flip {
+            let right = go(terms, flags, mid, hi, !flip, add, sub);
+            sub(left, right)
+        } else {
+            let right = go(terms, flags, mid, hi, flip, add, sub);
+            add(left, right)
+        }
+    }
+    let flags: Vec<bool> = terms.iter().map(|(f, _)| *f).collect();
+    let n = terms.len();
+    let mut slots: Vec<Option<T>> = terms.into_iter().map(|(_, t)| Some(t)).collect();
+    go(&mut slots, &flags, 0, n, false, add, sub)
+}
+
 /// The value of a plain number literal (possibly negated).
 pub(crate) fn literal_number(e: &ast::Expr) -> Option<f64> {
     match &e.kind {
@@ -807,5 +975,28 @@ pub(crate) fn is_zero_literal(e: &ast::Expr) -> bool {
         ExprKind::Number(v) => *v == 0.0,
         ExprKind::Neg(x) => is_zero_literal(x),
         _ => false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::balance;
+
+    /// The balanced tree has the value of the left-to-right one, for every
+    /// pattern of signs (exact here: small integers).
+    #[test]
+    fn balanced_chains_keep_their_value() {
+        for n in 1..80usize {
+            for pattern in [0u64, u64::MAX, 0x5555_5555_5555_5555, 0x0f0f_1234_f0f0_4321, 0x8000_0000_0000_0001] {
+                let terms: Vec<(bool, f64)> = (0..n).map(|k| (pattern >> (k % 64) & 1 == 1, (k * 7 % 13) as f64 + 1.0)).collect();
+                let expect = terms.iter().skip(1).fold(terms[0].1, |acc, (sub, x)| if *sub { acc - x } else { acc + x });
+                let got = balance(terms.clone(), &|a, b| a + b, &|a, b| a - b);
+                assert_eq!(got, expect, "n = {n}, pattern {pattern:#x}");
+                // Products: powers of two divide exactly.
+                let terms: Vec<(bool, f64)> = terms.iter().map(|(d, x)| (*d, 2f64.powi(*x as i32 % 5))).collect();
+                let expect = terms.iter().skip(1).fold(terms[0].1, |acc, (div, x)| if *div { acc / x } else { acc * x });
+                assert_eq!(balance(terms, &|a, b| a * b, &|a, b| a / b), expect, "n = {n}");
+            }
+        }
     }
 }
