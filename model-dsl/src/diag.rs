@@ -40,19 +40,20 @@ pub struct Diagnostic {
 }
 
 impl Diagnostic {
-    /// An error at `span`.
+    /// An error at `span`. Control characters in the message (echoed from
+    /// source text) are escaped, here once for every message.
     pub fn error(span: Span, message: impl Into<String>) -> Diagnostic {
-        Diagnostic { severity: Severity::Error, span, message: message.into(), notes: Vec::new() }
+        Diagnostic { severity: Severity::Error, span, message: escape(&message.into()), notes: Vec::new() }
     }
 
     /// A warning at `span`.
     pub fn warning(span: Span, message: impl Into<String>) -> Diagnostic {
-        Diagnostic { severity: Severity::Warning, span, message: message.into(), notes: Vec::new() }
+        Diagnostic { severity: Severity::Warning, span, message: escape(&message.into()), notes: Vec::new() }
     }
 
     /// Adds a note pointing at another location.
     pub fn with_note(mut self, span: Span, message: impl Into<String>) -> Diagnostic {
-        self.notes.push(Note { span, message: message.into() });
+        self.notes.push(Note { span, message: escape(&message.into()) });
         self
     }
 
@@ -84,9 +85,41 @@ fn render_excerpt(out: &mut String, sources: &SourceMap, span: Span) {
     let width = if end_line == line { end_col.saturating_sub(col).max(1) } else { 1 };
     let width = width.min(text.chars().count().saturating_sub(col - 1).max(1));
     let gutter = line.to_string();
-    let pad: String = text.chars().take(col - 1).map(|c| if c == '\t' { '\t' } else { ' ' }).collect();
-    let _ = writeln!(out, "{gutter} | {}", text.replace('\r', ""));
-    let _ = writeln!(out, "{} | {}{}", " ".repeat(gutter.len()), pad, "^".repeat(width));
+    // The line as shown (control characters escaped), and the caret under
+    // the same characters.
+    let mut shown = String::new();
+    let mut pad = String::new();
+    let mut carets = 0;
+    for (i, c) in text.chars().enumerate() {
+        let e = if c == '\t' { "\t".to_string() } else { escape_char(c) };
+        let w = e.chars().count();
+        if i + 1 < col {
+            pad.push_str(&if c == '\t' { "\t".to_string() } else { " ".repeat(w) });
+        } else if i + 1 < col + width {
+            carets += w;
+        }
+        shown.push_str(&e);
+    }
+    let _ = writeln!(out, "{gutter} | {shown}");
+    let _ = writeln!(out, "{} | {}{}", " ".repeat(gutter.len()), pad, "^".repeat(carets.max(1)));
+}
+
+/// `s` with control characters (tab excepted), line separators and the
+/// bidirectional overrides escaped (`\u{0}`), so that text echoed from a
+/// model cannot garble or disguise a terminal's output.
+pub fn escape(s: &str) -> String {
+    if !s.chars().any(needs_escape) {
+        return s.to_string();
+    }
+    s.chars().map(escape_char).collect()
+}
+
+fn needs_escape(c: char) -> bool {
+    (c.is_control() && c != '\t') || matches!(c, '\u{2028}' | '\u{2029}' | '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}')
+}
+
+fn escape_char(c: char) -> String {
+    if needs_escape(c) { format!("\\u{{{:x}}}", c as u32) } else { c.to_string() }
 }
 
 /// An ordered collection of diagnostics.

@@ -21,7 +21,7 @@ mod split;
 mod summary;
 pub mod units;
 
-pub use check::{Checked, check};
+pub use check::{Checked, check, check_with};
 pub use diag::{Diagnostic, Diagnostics, Severity};
 pub use model::{Model, ModelSpans};
 pub use source::{FileId, SourceMap, Span};
@@ -100,9 +100,12 @@ pub fn compile_str(path: &Path, text: &str) -> Result<Compiled, CompileError> {
 }
 
 fn finish(path: &Path, loaded: load::Loaded, mut diags: Diagnostics) -> Result<Compiled, CompileError> {
+    let before = diags.len();
     let stmts = expand::expand(loaded.statements, &mut diags);
+    // A loop or name that did not expand is lost too.
+    let lost = loaded.lost || diags.len() > before;
     let name = path.file_stem().map_or_else(|| "model".to_string(), |s| s.to_string_lossy().into_owned());
-    let checked = check(&loaded.sources, &stmts, &name);
+    let checked = check_with(&loaded.sources, &stmts, &name, lost);
     diags.extend(checked.diagnostics);
     match checked.model {
         Some(model) if !diags.has_errors() => {

@@ -17,7 +17,7 @@ pub const MAX_NESTING: usize = 64;
 pub const MAX_FILE_BYTES: u64 = 16 << 20;
 
 /// Largest total of all files of one model (root and includes).
-pub const MAX_MODEL_BYTES: u64 = 64 << 20;
+pub const MAX_MODEL_BYTES: u64 = 32 << 20;
 
 /// Deepest chain of includes (a file including a file including ...).
 pub const MAX_INCLUDE_DEPTH: usize = 64;

@@ -23,27 +23,35 @@ use grammar::{GModelParser, Rule};
 /// Parses one file's text into statements. Syntax errors go to `diags`; the
 /// statements that parsed are returned either way.
 pub fn parse_file(file: FileId, text: &str, diags: &mut Diagnostics) -> Vec<Stmt> {
-    let pieces = split(file, text, diags);
-    let mut out = Vec::new();
-    parse_pieces(file, text, &pieces, diags, &mut out);
-    out
+    parse_file_counting(file, text, diags).0
 }
 
-fn parse_pieces(file: FileId, text: &str, pieces: &[Piece], diags: &mut Diagnostics, out: &mut Vec<Stmt>) {
+/// [`parse_file`], with the number of statements (and loop headers) that
+/// did not parse and are missing from the list.
+pub fn parse_file_counting(file: FileId, text: &str, diags: &mut Diagnostics) -> (Vec<Stmt>, usize) {
+    let pieces = split(file, text, diags);
+    let mut out = Vec::new();
+    let mut lost = 0;
+    parse_pieces(file, text, &pieces, diags, &mut out, &mut lost);
+    (out, lost)
+}
+
+fn parse_pieces(file: FileId, text: &str, pieces: &[Piece], diags: &mut Diagnostics, out: &mut Vec<Stmt>, lost: &mut usize) {
     for piece in pieces {
         match piece {
-            Piece::Statement(s, e) => {
-                if let Some(stmt) = parse_statement(file, text, *s, *e, diags) {
-                    out.push(stmt);
-                }
-            }
+            Piece::Statement(s, e) => match parse_statement(file, text, *s, *e, diags) {
+                Some(stmt) => out.push(stmt),
+                None => *lost += 1,
+            },
+            Piece::Skipped => *lost += 1,
             Piece::Block { header, body } => {
                 let mut inner = Vec::new();
-                parse_pieces(file, text, body, diags, &mut inner);
+                parse_pieces(file, text, body, diags, &mut inner, lost);
                 let (s, e) = *header;
                 let cx = Cx::new(file, s);
                 if let Some(at) = too_deep_at(&text[s..e]) {
                     diags.error(Span::new(file, s + at, s + at + 1), too_deep_message());
+                    *lost += 1;
                     continue;
                 }
                 match GModelParser::parse(Rule::for_input, &text[s..e]) {
@@ -55,6 +63,7 @@ fn parse_pieces(file: FileId, text: &str, pieces: &[Piece], diags: &mut Diagnost
                         let lo = cx.int_expr(it.next().expect("lo"));
                         let hi = cx.int_expr(it.next().expect("hi"));
                         if !cx.finish(diags) {
+                            *lost += 1;
                             continue;
                         }
                         out.push(Stmt {
@@ -63,7 +72,10 @@ fn parse_pieces(file: FileId, text: &str, pieces: &[Piece], diags: &mut Diagnost
                             redefine: false,
                         });
                     }
-                    Err(err) => report_syntax(file, s, &text[s..e], err, diags),
+                    Err(err) => {
+                        report_syntax(file, s, &text[s..e], err, diags);
+                        *lost += 1;
+                    }
                 }
             }
         }
@@ -97,9 +109,92 @@ fn parse_statement(file: FileId, text: &str, s: usize, e: usize, diags: &mut Dia
             Some(Stmt { kind, span: Span::new(file, s, e), redefine })
         }
         Err(err) => {
-            report_syntax(file, s, src, err, diags);
+            // Non-ASCII text is legal only in comments and strings: outside
+            // them it is the error, whatever pest expected there.
+            match non_ascii_at(src) {
+                Some((at, c)) => diags.error(Span::new(file, s + at, s + at + c.len_utf8()), non_ascii_message(c)),
+                None => report_syntax(file, s, src, err, diags),
+            }
             None
         }
+    }
+}
+
+/// The first non-ASCII character of `src` outside comments and strings.
+fn non_ascii_at(src: &str) -> Option<(usize, char)> {
+    let mut in_string = false;
+    let mut in_comment = false;
+    for (i, c) in src.char_indices() {
+        match c {
+            '\n' => {
+                in_string = false;
+                in_comment = false;
+            }
+            _ if in_comment => {}
+            '"' => in_string = !in_string,
+            '%' if !in_string => in_comment = true,
+            _ if !in_string && !c.is_ascii() => return Some((i, c)),
+            _ => {}
+        }
+    }
+    None
+}
+
+/// Characters that pass for ASCII ones: name, and the ASCII one meant.
+const LOOK_ALIKES: &[(char, &str, &str)] = &[
+    ('\u{410}', "CYRILLIC CAPITAL LETTER A", "A"),
+    ('\u{412}', "CYRILLIC CAPITAL LETTER VE", "B"),
+    ('\u{415}', "CYRILLIC CAPITAL LETTER IE", "E"),
+    ('\u{41a}', "CYRILLIC CAPITAL LETTER KA", "K"),
+    ('\u{41c}', "CYRILLIC CAPITAL LETTER EM", "M"),
+    ('\u{41d}', "CYRILLIC CAPITAL LETTER EN", "H"),
+    ('\u{41e}', "CYRILLIC CAPITAL LETTER O", "O"),
+    ('\u{420}', "CYRILLIC CAPITAL LETTER ER", "P"),
+    ('\u{421}', "CYRILLIC CAPITAL LETTER ES", "C"),
+    ('\u{422}', "CYRILLIC CAPITAL LETTER TE", "T"),
+    ('\u{425}', "CYRILLIC CAPITAL LETTER HA", "X"),
+    ('\u{430}', "CYRILLIC SMALL LETTER A", "a"),
+    ('\u{435}', "CYRILLIC SMALL LETTER IE", "e"),
+    ('\u{43e}', "CYRILLIC SMALL LETTER O", "o"),
+    ('\u{440}', "CYRILLIC SMALL LETTER ER", "p"),
+    ('\u{441}', "CYRILLIC SMALL LETTER ES", "c"),
+    ('\u{443}', "CYRILLIC SMALL LETTER U", "y"),
+    ('\u{445}', "CYRILLIC SMALL LETTER HA", "x"),
+    ('\u{456}', "CYRILLIC SMALL LETTER BYELORUSSIAN-UKRAINIAN I", "i"),
+    ('\u{391}', "GREEK CAPITAL LETTER ALPHA", "A"),
+    ('\u{392}', "GREEK CAPITAL LETTER BETA", "B"),
+    ('\u{395}', "GREEK CAPITAL LETTER EPSILON", "E"),
+    ('\u{396}', "GREEK CAPITAL LETTER ZETA", "Z"),
+    ('\u{397}', "GREEK CAPITAL LETTER ETA", "H"),
+    ('\u{399}', "GREEK CAPITAL LETTER IOTA", "I"),
+    ('\u{39a}', "GREEK CAPITAL LETTER KAPPA", "K"),
+    ('\u{39c}', "GREEK CAPITAL LETTER MU", "M"),
+    ('\u{39d}', "GREEK CAPITAL LETTER NU", "N"),
+    ('\u{39f}', "GREEK CAPITAL LETTER OMICRON", "O"),
+    ('\u{3a1}', "GREEK CAPITAL LETTER RHO", "P"),
+    ('\u{3a4}', "GREEK CAPITAL LETTER TAU", "T"),
+    ('\u{3a5}', "GREEK CAPITAL LETTER UPSILON", "Y"),
+    ('\u{3a7}', "GREEK CAPITAL LETTER CHI", "X"),
+    ('\u{3bf}', "GREEK SMALL LETTER OMICRON", "o"),
+    ('\u{2212}', "MINUS SIGN", "-"),
+    ('\u{2013}', "EN DASH", "-"),
+    ('\u{d7}', "MULTIPLICATION SIGN", "*"),
+    ('\u{2019}', "RIGHT SINGLE QUOTATION MARK", "'"),
+    ('\u{2032}', "PRIME", "'"),
+    ('\u{a0}', "NO-BREAK SPACE", " "),
+    ('\u{200b}', "ZERO WIDTH SPACE", ""),
+    ('\u{feff}', "ZERO WIDTH NO-BREAK SPACE (a byte order mark inside the text)", ""),
+];
+
+fn non_ascii_message(c: char) -> String {
+    let code = format!("U+{:04X}", c as u32);
+    let shown = crate::diag::escape(&c.to_string());
+    match LOOK_ALIKES.iter().find(|(l, _, _)| *l == c) {
+        Some((_, name, "")) => format!("non-ASCII character {code} {name}, invisible here; delete it"),
+        Some((_, name, ascii)) => {
+            format!("non-ASCII character `{shown}` ({code} {name}), which looks like `{ascii}`; names, keywords and operators are ASCII")
+        }
+        None => format!("non-ASCII character `{shown}` ({code}); names, keywords and operators are ASCII (others may appear in comments and strings)"),
     }
 }
 

@@ -5,6 +5,8 @@
 //! line/column pairs) makes spans cheap to copy and compare, and lets pest's byte
 //! positions be used unchanged.
 
+use crate::limits::{MAX_FILE_BYTES, MAX_MODEL_BYTES};
+use std::io::Read as _;
 use std::path::{Path, PathBuf};
 
 /// Identifies one loaded file in a [`SourceMap`].
@@ -42,16 +44,23 @@ pub struct SourceFile {
     pub path: PathBuf,
     /// The canonical path, used to detect include cycles and double includes.
     pub canonical: PathBuf,
-    /// The text.
+    /// The text. A lone carriage return (old Mac line ends) is stored as a
+    /// newline: one byte for one, so offsets are those of the file.
     pub text: String,
+    /// Byte offset and value of the first byte that was not UTF-8, if any:
+    /// the text then has U+FFFD in its place and is not parsed.
+    pub invalid_utf8: Option<(usize, u8)>,
     line_starts: Vec<usize>,
 }
 
 impl SourceFile {
-    fn new(path: PathBuf, canonical: PathBuf, text: String) -> SourceFile {
+    fn new(path: PathBuf, canonical: PathBuf, mut text: String) -> SourceFile {
+        if text.contains('\r') {
+            text = lone_cr_to_lf(&text);
+        }
         let mut line_starts = vec![0];
         line_starts.extend(text.match_indices('\n').map(|(i, _)| i + 1));
-        SourceFile { path, canonical, text, line_starts }
+        SourceFile { path, canonical, text, invalid_utf8: None, line_starts }
     }
 
     /// 1-based line and column (in characters) of a byte offset.
@@ -78,6 +87,62 @@ impl SourceFile {
     }
 }
 
+/// `\r` not followed by `\n` becomes `\n` (same length).
+fn lone_cr_to_lf(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut chars = text.chars().peekable();
+    while let Some(c) = chars.next() {
+        if c == '\r' && chars.peek() != Some(&'\n') {
+            out.push('\n');
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// Reads a model file: a regular file (not a folder, FIFO or device, which
+/// could block or never end) of at most `limit` bytes, read through a
+/// bounded reader so that a file growing meanwhile cannot exceed it.
+fn read_bounded(path: &Path, limit: u64) -> std::io::Result<Vec<u8>> {
+    use std::io::{Error, ErrorKind};
+    let not_file = |m: &std::fs::Metadata| -> Option<Error> {
+        if m.is_file() {
+            return None;
+        }
+        let what = if m.is_dir() { "a folder" } else { "not a regular file (a device, FIFO or socket)" };
+        Some(Error::new(ErrorKind::InvalidInput, format!("is {what}; only regular files can be models")))
+    };
+    let too_large = |n: u64| {
+        let at_most = if limit < MAX_FILE_BYTES { "the model's files together may have at most" } else { "a model file may have at most" };
+        Error::new(ErrorKind::InvalidData, format!("too large ({n} bytes; {at_most} {} MiB)", limit_mib(limit)))
+    };
+    // Checked before opening: opening a FIFO blocks until a writer comes.
+    let meta = std::fs::metadata(path)?;
+    if let Some(e) = not_file(&meta) {
+        return Err(e);
+    }
+    if meta.len() > limit {
+        return Err(too_large(meta.len()));
+    }
+    let file = std::fs::File::open(path)?;
+    if let Some(e) = not_file(&file.metadata()?) {
+        return Err(e);
+    }
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    file.take(limit + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > limit {
+        return Err(too_large(bytes.len() as u64));
+    }
+    Ok(bytes)
+}
+
+/// A byte count in MiB, for messages.
+fn limit_mib(n: u64) -> String {
+    let mib = n as f64 / f64::from(1 << 20);
+    if mib.fract() == 0.0 { format!("{mib}") } else { format!("{mib:.1}") }
+}
+
 fn floor_char_boundary(s: &str, mut i: usize) -> usize {
     while !s.is_char_boundary(i) {
         i -= 1;
@@ -89,6 +154,8 @@ fn floor_char_boundary(s: &str, mut i: usize) -> usize {
 #[derive(Debug, Default)]
 pub struct SourceMap {
     files: Vec<SourceFile>,
+    /// Bytes of all files so far, against [`MAX_MODEL_BYTES`].
+    total: u64,
 }
 
 impl SourceMap {
@@ -102,20 +169,31 @@ impl SourceMap {
     pub fn add(&mut self, path: impl Into<PathBuf>, text: impl Into<String>) -> FileId {
         let path = path.into();
         let canonical = std::fs::canonicalize(&path).unwrap_or_else(|_| path.clone());
-        self.files.push(SourceFile::new(path, canonical, text.into()));
+        let text = text.into();
+        self.total += text.len() as u64;
+        self.files.push(SourceFile::new(path, canonical, text));
         FileId(self.files.len() as u32 - 1)
     }
 
-    /// Reads a file from disk and adds it.
+    /// Reads a file from disk and adds it: a regular file within the size
+    /// limits ([`MAX_FILE_BYTES`], and [`MAX_MODEL_BYTES`] for all files of the
+    /// map together). Text that is not UTF-8 is added with U+FFFD in place of
+    /// the bad bytes and [`SourceFile::invalid_utf8`] set, so that the error
+    /// can point at the first bad byte.
     pub fn load(&mut self, path: &Path) -> std::io::Result<FileId> {
-        let bytes = std::fs::read(path)?;
-        let text = String::from_utf8(bytes).map_err(|e| {
-            std::io::Error::new(
-                std::io::ErrorKind::InvalidData,
-                format!("not UTF-8 text (invalid byte at offset {})", e.utf8_error().valid_up_to()),
-            )
-        })?;
-        Ok(self.add(path.to_path_buf(), text))
+        let left = MAX_MODEL_BYTES.saturating_sub(self.total);
+        let bytes = read_bounded(path, MAX_FILE_BYTES.min(left))?;
+        let (text, invalid) = match String::from_utf8(bytes) {
+            Ok(t) => (t, None),
+            Err(e) => {
+                let at = e.utf8_error().valid_up_to();
+                let byte = e.as_bytes()[at];
+                (String::from_utf8_lossy(e.as_bytes()).into_owned(), Some((at, byte)))
+            }
+        };
+        let id = self.add(path.to_path_buf(), text);
+        self.files[id.0 as usize].invalid_utf8 = invalid;
+        Ok(id)
     }
 
     /// The file with this id.
@@ -145,6 +223,6 @@ impl SourceMap {
     pub fn location(&self, span: Span) -> String {
         let file = self.file(span.file);
         let (line, col) = file.line_col(span.start as usize);
-        format!("{}:{}:{}", file.path.display(), line, col)
+        format!("{}:{}:{}", crate::diag::escape(&file.path.display().to_string()), line, col)
     }
 }

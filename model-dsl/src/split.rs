@@ -17,6 +17,9 @@ pub(crate) enum Piece {
     Statement(usize, usize),
     /// `for` header, body pieces, and the range of the `end`.
     Block { header: (usize, usize), body: Vec<Piece> },
+    /// Statements dropped (a `for` nested too deeply, with its body), already
+    /// reported.
+    Skipped,
 }
 
 /// Splits `text` (the contents of `file`) into pieces. Unbalanced `for`/`end`
@@ -35,6 +38,11 @@ pub(crate) fn split(file: FileId, text: &str, diags: &mut Diagnostics) -> Vec<Pi
             if skipped > 0 || stack.len() >= MAX_NESTING {
                 if skipped == 0 {
                     diags.error(Span::new(file, start, start + 3), too_deep());
+                    let piece = Piece::Skipped;
+                    match stack.last_mut() {
+                        Some((_, b)) => b.push(piece),
+                        None => top.push(piece),
+                    }
                 }
                 skipped += 1;
                 continue;
@@ -183,6 +191,7 @@ mod tests {
                         flat(text, body, out);
                         out.push("</>".into());
                     }
+                    Piece::Skipped => out.push("<skipped>".into()),
                 }
             }
         }

@@ -138,3 +138,161 @@ fn nesting_up_to_the_limit_checks() {
     let r = compile(model(&format!("dircos(N, A, {}1{})", "[".repeat(n - 1), "]".repeat(n - 1)))).unwrap_err();
     assert!(!r.contains("nested too deeply"), "{r}");
 }
+
+/// A scratch folder, removed when dropped.
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(name: &str) -> Scratch {
+        let p = std::env::temp_dir().join(format!("gsim-hostile-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&p);
+        std::fs::create_dir_all(&p).expect("scratch folder");
+        Scratch(p)
+    }
+
+    fn write(&self, name: &str, bytes: impl AsRef<[u8]>) -> PathBuf {
+        let p = self.0.join(name);
+        std::fs::write(&p, bytes).expect("write");
+        p
+    }
+
+    fn fifo(&self, name: &str) -> Option<PathBuf> {
+        let p = self.0.join(name);
+        let ok = std::process::Command::new("mkfifo").arg(&p).status().is_ok_and(|s| s.success());
+        ok.then_some(p)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// `compile_path` on a small stack, failing the test instead of hanging.
+fn compile_file(path: &Path) -> Result<String, CompileError> {
+    let path = path.to_path_buf();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::Builder::new()
+        .stack_size(2 << 20)
+        .spawn(move || {
+            let r = compile_path(&path).map(|c| c.warnings.render(&c.sources));
+            let _ = tx.send(r);
+        })
+        .expect("spawn");
+    rx.recv_timeout(std::time::Duration::from_secs(20)).expect("compile_path returned within 20 s")
+}
+
+fn rendered(r: Result<String, CompileError>) -> String {
+    match r {
+        Ok(w) => panic!("accepted:\n{w}"),
+        Err(e) => e.render(),
+    }
+}
+
+#[test]
+fn includes_are_regular_relative_gmodel_files() {
+    let dir = Scratch::new("includes");
+    let secret = dir.write("secret.txt", "root:x:0:0:SECRET-CONTENT\n");
+    let cases: Vec<(String, &str)> = vec![
+        ("/dev/zero".into(), "include paths must be relative"),
+        ("/etc/passwd".into(), "include paths must be relative"),
+        ("../../../../../../../../etc/passwd".into(), "only `.gmodel` files"),
+        ("secret.txt".into(), "only `.gmodel` files"),
+        ("".into(), "the file name is empty"),
+    ];
+    for (rel, want) in cases {
+        let root = dir.write("m.gmodel", format!("{BASE}include \"{rel}\"\n"));
+        let r = rendered(compile_file(&root));
+        assert!(r.contains(&format!("m.gmodel:14:1: error: cannot include `{rel}`: {want}")), "{rel}: {r}");
+        assert!(!r.contains("SECRET") && !r.contains("root:"), "{r}");
+    }
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::symlink(&secret, dir.0.join("link.gmodel")).expect("symlink");
+        std::os::unix::fs::symlink("/dev/zero", dir.0.join("zero.gmodel")).expect("symlink");
+        for rel in ["link.gmodel", "zero.gmodel"] {
+            let root = dir.write("m.gmodel", format!("{BASE}include \"{rel}\"\n"));
+            let r = rendered(compile_file(&root));
+            assert!(r.contains("links to a file that is not a `.gmodel` file"), "{r}");
+            assert!(!r.contains("SECRET"), "{r}");
+        }
+    }
+    // `..` stays allowed: models include `../golfer6.gmodel`.
+    std::fs::create_dir_all(dir.0.join("sub")).expect("sub");
+    dir.write("lib.gmodel", "output EXTRA = 2*Q\n");
+    let root = dir.write("sub/m.gmodel", format!("{BASE}include \"../lib.gmodel\"\n"));
+    compile_file(&root).unwrap_or_else(|e| panic!("{}", e.render()));
+}
+
+#[test]
+fn fifos_and_devices_are_refused_without_blocking() {
+    let dir = Scratch::new("fifo");
+    assert!(compile_file(Path::new("/dev/zero")).unwrap_err().render().contains("not a regular file"));
+    assert!(compile_file(&dir.0).unwrap_err().render().contains("is a folder"));
+    let Some(fifo) = dir.fifo("pipe.gmodel") else {
+        eprintln!("no mkfifo here; FIFO cases skipped");
+        return;
+    };
+    let r = compile_file(&fifo).unwrap_err().render();
+    assert!(r.contains("not a regular file"), "{r}");
+    let root = dir.write("m.gmodel", format!("{BASE}include \"pipe.gmodel\"\n"));
+    let r = rendered(compile_file(&root));
+    assert!(r.contains("m.gmodel:14:1: error: cannot include `pipe.gmodel`: is not a regular file"), "{r}");
+}
+
+#[test]
+fn sizes_are_limited() {
+    let dir = Scratch::new("sizes");
+    let big = format!("{BASE}{}", "% padding padding padding padding padding padding padding\n".repeat(300_000));
+    assert!(big.len() as u64 > model_dsl::limits::MAX_FILE_BYTES);
+    let root = dir.write("big.gmodel", &big);
+    let r = compile_file(&root).unwrap_err().render();
+    assert!(r.contains("big.gmodel: too large") && r.contains("at most 16 MiB"), "{r}");
+    let r = compile(big).unwrap_err();
+    assert!(first_error(&r).contains("the model is too large"), "{r}");
+    // Several files, each under the limit, together over the model's limit.
+    let part = "% padding padding padding padding padding padding padding\n".repeat(200_000);
+    for k in 0..3 {
+        dir.write(&format!("p{k}.gmodel"), &part);
+    }
+    let root = dir.write("m.gmodel", format!("{BASE}include \"p0.gmodel\"\ninclude \"p1.gmodel\"\ninclude \"p2.gmodel\"\n"));
+    let r = rendered(compile_file(&root));
+    assert!(r.contains("m.gmodel:16:1: error: cannot include `p2.gmodel`: too large") && r.contains("together"), "{r}");
+}
+
+#[test]
+fn odd_bytes_get_located_readable_errors() {
+    let dir = Scratch::new("bytes");
+    // Invalid UTF-8: where, not only the offset.
+    let mut bytes = BASE.as_bytes().to_vec();
+    bytes.extend_from_slice(b"X = 1\nY = \xff2\n");
+    let root = dir.write("m.gmodel", &bytes);
+    let r = rendered(compile_file(&root));
+    assert!(r.starts_with(&format!("{}:15:5: error: not UTF-8 text (invalid byte 0xFF at offset", root.display())), "{r}");
+    dir.write("inc.gmodel", b"X = 1\n\n  Y = \xc3\x28\n");
+    let root = dir.write("m.gmodel", format!("{BASE}include \"inc.gmodel\"\n"));
+    let r = rendered(compile_file(&root));
+    assert!(r.contains("inc.gmodel:3:7: error: not UTF-8 text (invalid byte 0xC3"), "{r}");
+    assert_eq!(r.matches(": error: ").count(), 1, "{r}");
+    // CR-only line ends (classic Mac OS) are line ends.
+    let cr = format!("{BASE}output K = 2*Q\n").replace('\n', "\r");
+    compile(cr).unwrap_or_else(|e| panic!("CR-only: {e}"));
+    let crlf = format!("{BASE}output K = 2*Q\n").replace('\n', "\r\n");
+    compile(crlf).unwrap_or_else(|e| panic!("CRLF: {e}"));
+    // A byte order mark is still accepted.
+    compile(format!("\u{feff}{BASE}")).unwrap_or_else(|e| panic!("BOM: {e}"));
+    // NUL and other control characters are escaped wherever text is echoed.
+    for bad in ["X = 1\u{0}2", "X = \u{1b}[31m", "include \"a\u{0}\u{1b}.gmodel\"", "X = Q +\u{7}"] {
+        let r = compile(model(bad)).unwrap_err();
+        first_error(&r);
+        assert!(!r.chars().any(|c| c.is_control() && c != '\n' && c != '\t'), "raw control character in:\n{r:?}");
+        assert!(r.contains("\\u{"), "{r}");
+    }
+    // A look-alike letter: named, with its code point, and one error.
+    let r = compile(model("P_O_ОD> = L*A1>\npoints OD")).unwrap_err();
+    assert!(first_error(&r).contains("non-ASCII character `О` (U+041E CYRILLIC CAPITAL LETTER O), which looks like `O`"), "{r}");
+    assert_eq!(r.matches(": error: ").count(), 1, "{r}");
+    let r = compile(model("output K = Q\u{2212}1")).unwrap_err();
+    assert!(first_error(&r).contains("U+2212 MINUS SIGN"), "{r}");
+}

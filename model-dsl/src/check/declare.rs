@@ -99,7 +99,7 @@ impl Checker<'_> {
                 }
             }
         }
-        if self.newtonian.is_none() {
+        if self.newtonian.is_none() && !self.incomplete {
             let span = self.stmts.first().map_or(Span::new(crate::FileId(0), 0, 0), |s| s.span);
             self.error(span, "no Newtonian frame; declare one with `newtonian N`");
         }

@@ -113,6 +113,10 @@ pub(crate) struct Checker<'a> {
     /// equation" for these: the user did write X, and its own error says why it
     /// did not take.
     pub(crate) failed: std::collections::HashSet<declare::Key>,
+    /// Statements were lost before checking (syntax errors, unreadable
+    /// includes): "X is missing" errors are skipped, since the lost statement
+    /// may be what defines X, and its own error is the one to fix.
+    pub(crate) incomplete: bool,
 }
 
 /// The result of checking: the model (if there were no errors), its spans and
@@ -129,6 +133,12 @@ pub struct Checked {
 
 /// Checks expanded statements (see [`crate::expand`]).
 pub fn check(sources: &SourceMap, stmts: &[Stmt], name: &str) -> Checked {
+    check_with(sources, stmts, name, false)
+}
+
+/// [`check`], told whether statements were lost to earlier errors (then
+/// whatever they might have defined is not reported missing).
+pub fn check_with(sources: &SourceMap, stmts: &[Stmt], name: &str, incomplete: bool) -> Checked {
     let mut c = Checker {
         sources,
         stmts,
@@ -157,6 +167,7 @@ pub fn check(sources: &SourceMap, stmts: &[Stmt], name: &str) -> Checked {
         pending_joint_springs: Vec::new(),
         broken_locks: Default::default(),
         failed: Default::default(),
+        incomplete,
     };
     c.declare();
     c.statements();

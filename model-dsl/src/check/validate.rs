@@ -63,7 +63,7 @@ impl Checker<'_> {
             }
             if self.model.frames[i].orientation.is_none() {
                 let n = self.model.frames[i].name.clone();
-                if self.failed.contains(&Key::Orient(n.clone())) {
+                if self.incomplete || self.failed.contains(&Key::Orient(n.clone())) {
                     continue; // its simprot/dircos has its own error
                 }
                 self.error(self.spans.frames[i], format!("frame `{n}` has no orientation; add `simprot(PARENT, {n}, axis, angle)` or `dircos(...)`"));
@@ -177,7 +177,7 @@ impl Checker<'_> {
             if let Qdot::Given(Expr::Num(v)) = &self.model.coordinates[i].qdot {
                 if v.is_nan() {
                     let n = self.model.coordinates[i].name.clone();
-                    if self.failed.contains(&Key::Kin(n.clone())) {
+                    if self.incomplete || self.failed.contains(&Key::Kin(n.clone())) {
                         continue; // its `Q' = ...` has its own error
                     }
                     self.error(self.spans.coordinates[i], format!("coordinate `{n}` has no kinematic equation; add `{n}' = ...` (e.g. a speed)"));
@@ -189,6 +189,9 @@ impl Checker<'_> {
     fn validate_points(&mut self) {
         let n = self.model.points.len();
         if self.model.bodies.is_empty() && !self.model.points.iter().any(|p| p.mass.is_some()) {
+            if self.incomplete {
+                return;
+            }
             let span = self.spans.frames.first().copied().unwrap_or(crate::Span::new(crate::FileId(0), 0, 0));
             self.error(span, "the model has no bodies or particles, so it has no dynamics");
             return;
@@ -208,7 +211,7 @@ impl Checker<'_> {
         match origin {
             Some(o) => self.model.origin = PointId(o as u32),
             None => {
-                if n > 0 {
+                if n > 0 && !self.incomplete {
                     self.error(self.spans.points[0], "every point is located relative to another, in a cycle: one point must be the origin, fixed in N");
                 }
                 return;
@@ -216,7 +219,7 @@ impl Checker<'_> {
         }
         let origin_name = self.model.points[self.model.origin.index()].name.clone();
         for &i in &unlocated {
-            if i == self.model.origin.index() {
+            if i == self.model.origin.index() || self.incomplete {
                 continue;
             }
             let p = self.model.points[i].name.clone();
@@ -244,7 +247,7 @@ impl Checker<'_> {
             let name = self.model.bodies[i].name.clone();
             let span = self.spans.bodies[i];
             if !self.mass_at.contains_key(&b) {
-                if !self.failed.contains(&Key::Mass(name.clone())) {
+                if !self.incomplete && !self.failed.contains(&Key::Mass(name.clone())) {
                     self.error(span, format!("body `{name}` has no mass; add `mass {name} = ...`"));
                 }
             } else if let Some(m) = self.const_value(&self.model.bodies[i].mass) {
@@ -256,7 +259,7 @@ impl Checker<'_> {
                 }
             }
             if !self.inertia_at.contains_key(&b) {
-                if self.failed.contains(&Key::Inertia(name.clone())) {
+                if self.incomplete || self.failed.contains(&Key::Inertia(name.clone())) {
                     continue;
                 }
                 self.error(span, format!("body `{name}` has no inertia; add `inertia {name}, I1, I2, I3` (use a particle for a point mass)"));
@@ -374,7 +377,7 @@ impl Checker<'_> {
     fn validate_speeds(&mut self) {
         // A speed may be unused only because the kinematic equation or the
         // velocity that uses it failed to check; that error is enough.
-        if self.failed.iter().any(|k| matches!(k, Key::Kin(_) | Key::Kindiffs(_) | Key::AngVel(_) | Key::Vel(_))) {
+        if self.incomplete || self.failed.iter().any(|k| matches!(k, Key::Kin(_) | Key::Kindiffs(_) | Key::AngVel(_) | Key::Vel(_))) {
             return;
         }
         let mut used: HashSet<SpeedId> = HashSet::new();
@@ -428,7 +431,7 @@ impl Checker<'_> {
     fn validate_reactions(&mut self) {
         let aux = self.model.speeds.iter().filter(|s| s.auxiliary).count();
         let r = self.model.reactions.len();
-        if r != aux {
+        if r != aux && !self.incomplete {
             // Point at the first one left over: the reaction without an
             // auxiliary speed, or the auxiliary speed without a reaction (not at
             // the Newtonian frame, which has nothing to do with it).
