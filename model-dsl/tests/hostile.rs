@@ -296,3 +296,87 @@ fn odd_bytes_get_located_readable_errors() {
     let r = compile(model("output K = Q\u{2212}1")).unwrap_err();
     assert!(first_error(&r).contains("U+2212 MINUS SIGN"), "{r}");
 }
+
+/// The warnings of a model that checks.
+fn warnings(text: String) -> String {
+    compile(text).unwrap_or_else(|e| panic!("rejected:\n{e}"))
+}
+
+#[test]
+fn unused_definitions_warn_and_kinematic_look_alikes_say_so() {
+    let base = format!("{BASE}points P\nP_O_P> = L*A1>\n");
+    // Autolev spellings that would silently do nothing.
+    let w = warnings(format!("{base}v_P_N> = U*L*A2>\n"));
+    assert!(w.contains("m.gmodel:16:1: warning: `v_P_N>` is defined but never used; did you mean `V_P_N>`?"), "{w}");
+    let w = warnings(format!("{base}FORCE_P> = 2 N*N1>\n"));
+    assert!(w.contains("warning: `FORCE_P>` is defined but never used; `FORCE_P>` is Autolev's way to apply a load") && w.contains("`force(P, ...)`"), "{w}");
+    let w = warnings(format!("{base}torque_A> = 2 N*m*N3>\n"));
+    assert!(w.contains("write `torque(A, ...)`"), "{w}");
+    let w = warnings(format!("{base}V_PX_N> = U*L*A2>\n"));
+    assert!(w.contains("`V_X_Y>` is kinematic only when X is a point and Y a frame"), "{w}");
+    let w = warnings(format!("{base}w_a_n> = U*N3>\n"));
+    assert!(w.contains("did you mean `W_A_N>`?"), "{w}");
+    let w = warnings(format!("{base}q = 2\n"));
+    assert!(w.contains("warning: `q` is defined but never used; `Q` is a coordinate"), "{w}");
+    let w = warnings(format!("{base}D>> = outer(N1>, N1>)\n"));
+    assert!(w.contains("warning: `D>>` is defined but never used"), "{w}");
+    // Used, directly or through another definition: no warning.
+    let w = warnings(format!("{base}R> = L*A1>\nS = 2*dot(R>, N1>)\noutput K = S\n"));
+    assert!(w.is_empty(), "{w}");
+    // The right case is a given velocity, not a named vector.
+    let w = warnings(format!("{base}V_P_N> = U*L*A2>\n"));
+    assert!(w.is_empty(), "{w}");
+}
+
+#[test]
+fn shipped_models_check_without_warnings() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let mut files = Vec::new();
+    let mut dirs = vec![root.join("models")];
+    while let Some(d) = dirs.pop() {
+        for e in std::fs::read_dir(&d).expect("models folder") {
+            let p = e.expect("entry").path();
+            if p.is_dir() {
+                dirs.push(p);
+            } else if p.extension().is_some_and(|x| x == "gmodel") {
+                files.push(p);
+            }
+        }
+    }
+    // The fixtures include `golfer6.gmodel` from beside them, as the tests
+    // that use them arrange.
+    let dir = Scratch::new("fixtures");
+    std::fs::copy(root.join("models/golfer6.gmodel"), dir.0.join("golfer6.gmodel")).expect("copy");
+    for fixture in ["trailarm/golfer-trailarm.gmodel", "legs/golfer-legs.gmodel"] {
+        let src = root.join("tests/fixtures").join(fixture);
+        let to = dir.0.join(src.file_name().expect("name"));
+        std::fs::copy(&src, &to).expect("copy");
+        files.push(to);
+    }
+    assert!(files.len() > 10, "{files:?}");
+    for f in files {
+        match compile_file(&f) {
+            Ok(w) => assert!(w.is_empty(), "{}:\n{w}", f.display()),
+            Err(e) => panic!("{}", e.render()),
+        }
+    }
+}
+
+#[test]
+fn inputs_in_kinematics_are_rejected_where_written() {
+    let base = format!("{BASE}points P\n");
+    let cases = [
+        ("P_O_P> = T/(1 N*m)*L*A1>", "a position cannot depend on input `T`"),
+        ("P_O_P> = L*A1>\nV_P_N> = T/(1 N*m)*L*A2>/(1 s)", "a velocity cannot depend on input `T`"),
+        ("frames B\nsimprot(A, B, 1, T/(1 N*m))\nP_O_P> = L*B1>", "an orientation angle cannot depend on input `T`"),
+        ("P_O_P> = L*A1>\nconstrain C: dot(P_O_P>, N1>)*T/(1 N*m) = 0 m", "a constraint cannot depend on input `T`"),
+        ("X = T/(1 N*m*s)\nP_O_P> = L*A1>\nW_A_N> = X*N3>", "an angular velocity cannot depend on input `T`"),
+    ];
+    for (extra, want) in cases {
+        let r = compile(format!("{base}{extra}\n")).unwrap_err();
+        let line = first_error(&r);
+        assert!(line.contains(want) && line.contains("specified inputs may appear only in loads"), "{extra}: {r}");
+    }
+    // In a load it is what an input is for.
+    warnings(format!("{base}P_O_P> = L*A1>\nforce(P, T/(1 m)*N1>)\n"));
+}

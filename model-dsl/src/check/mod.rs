@@ -117,6 +117,9 @@ pub(crate) struct Checker<'a> {
     /// includes): "X is missing" errors are skipped, since the lost statement
     /// may be what defines X, and its own error is the one to fix.
     pub(crate) incomplete: bool,
+    /// Named definitions used by nothing: (where, name, 0 scalar / 1 vector /
+    /// 2 dyadic).
+    pub(crate) unused: Vec<(Span, String, u8)>,
 }
 
 /// The result of checking: the model (if there were no errors), its spans and
@@ -168,10 +171,12 @@ pub fn check_with(sources: &SourceMap, stmts: &[Stmt], name: &str, incomplete: b
         broken_locks: Default::default(),
         failed: Default::default(),
         incomplete,
+        unused: Vec::new(),
     };
     c.declare();
     c.statements();
     c.validate();
+    c.warn_unused();
     let model = if c.diags.has_errors() { None } else { Some(c.model) };
     Checked { model, spans: c.spans, diagnostics: c.diags }
 }

@@ -43,6 +43,19 @@ impl Deps {
         self.acceleration_violation()
     }
 
+    /// Kinematics (positions, orientations, velocities, kinematic equations,
+    /// constraints): configuration- or velocity-level as `velocity` says,
+    /// and no inputs. An input is an applied load; in the kinematics it would
+    /// be prescribed motion, whose rates (`T'`) the equations cannot supply.
+    pub(crate) fn kinematic_violation(&self, velocity: bool) -> Option<String> {
+        let base = if velocity { self.acceleration_violation() } else { self.motion_violation() };
+        base.or_else(|| {
+            self.input.as_ref().map(|n| {
+                format!("input `{n}`: specified inputs may appear only in loads (force, torque, gravity), outputs and the named quantities they use, not in positions, orientations, velocities, kinematic equations or constraints (prescribed motion is not supported)")
+            })
+        })
+    }
+
     /// Velocity-level: no accelerations or reactions.
     pub(crate) fn acceleration_violation(&self) -> Option<String> {
         if let Some(n) = &self.speed_dot {
@@ -78,6 +91,19 @@ impl Checker<'_> {
         names.extend(self.vector_defs.iter().map(|(n, d)| (d.span, n.clone(), 1)));
         names.extend(self.dyadic_defs.iter().map(|(n, d)| (d.span, n.clone(), 2)));
         names.sort_by_key(|(s, _, _)| (s.file, s.start));
+        // Still pending now: used by no statement (nor by another definition
+        // that is). Such a definition does nothing, which is how a misspelt
+        // kinematic name (`v_P_N>`) or an Autolev load (`FORCE_P>`) would
+        // otherwise vanish without a word.
+        let unused: Vec<(Span, String, u8)> = names
+            .iter()
+            .filter(|(_, n, kind)| match kind {
+                0 => self.scalar_defs[n].state == DefState::Pending,
+                1 => self.vector_defs[n].state == DefState::Pending,
+                _ => self.dyadic_defs[n].state == DefState::Pending,
+            })
+            .cloned()
+            .collect();
         for (span, n, kind) in names {
             let pending = match kind {
                 0 => self.scalar_defs[&n].state == DefState::Pending,
@@ -104,6 +130,79 @@ impl Checker<'_> {
                 _ => continue,
             };
             let _ = self.lower(&e);
+        }
+        self.unused = unused;
+    }
+
+    /// Warns about the definitions nothing uses; only for a model without
+    /// errors, where they are not the noise of some statement that failed.
+    pub(super) fn warn_unused(&mut self) {
+        if self.incomplete || self.diags.has_errors() {
+            return;
+        }
+        for (span, n, kind) in std::mem::take(&mut self.unused) {
+            let (written, hint) = match kind {
+                0 => (n.clone(), self.unused_scalar_hint(&n)),
+                1 => (format!("{n}>"), self.unused_vector_hint(&n)),
+                _ => (format!("{n}>>"), String::new()),
+            };
+            let name_span = match &self.stmts[match kind {
+                0 => self.scalar_defs[&n].stmt,
+                1 => self.vector_defs[&n].stmt,
+                _ => self.dyadic_defs[&n].stmt,
+            }]
+            .kind
+            {
+                StmtKind::AssignScalar(a) | StmtKind::AssignVector(a) | StmtKind::AssignDyadic(a) => a.name.span,
+                _ => span,
+            };
+            self.diags.push(crate::diag::Diagnostic::warning(name_span, format!("`{written}` is defined but never used{hint}")));
+        }
+    }
+
+    /// Why an unused named vector may be a slip: a kinematic name in the
+    /// wrong case, one whose points or frames do not exist, or Autolev's way
+    /// of applying a load.
+    fn unused_vector_hint(&self, n: &str) -> String {
+        let upper = n.to_ascii_uppercase();
+        for (autolev, command) in [("FORCE_", "force"), ("TORQUE_", "torque")] {
+            if upper.starts_with(autolev) {
+                let on = &n[autolev.len()..];
+                return format!("; `{n}>` is Autolev's way to apply a load, here it is only a named vector: write `{command}({on}, ...)`");
+            }
+        }
+        for prefix in ["ALF_", "P_", "V_", "A_", "W_"] {
+            if !upper.starts_with(prefix) {
+                continue;
+            }
+            let rest = &n[prefix.len()..];
+            for candidate in [format!("{prefix}{rest}"), upper.clone()] {
+                if candidate == n {
+                    continue;
+                }
+                let name = crate::ast::Name::lit(candidate.clone(), Span::new(crate::FileId(0), 0, 0));
+                if self.vector_target(&name) != VectorTarget::Named {
+                    return format!("; did you mean `{candidate}>`? (kinematic names are case-sensitive; this one is only a named vector)");
+                }
+            }
+            if n.starts_with(prefix) {
+                let what = match prefix {
+                    "P_" => "X and Y are points",
+                    "V_" | "A_" => "X is a point and Y a frame",
+                    _ => "X and Y are frames",
+                };
+                return format!("; `{prefix}X_Y>` is kinematic only when {what}, so this is only a named vector");
+            }
+        }
+        String::new()
+    }
+
+    /// An unused named scalar that differs from a declared name only in case.
+    fn unused_scalar_hint(&self, n: &str) -> String {
+        let same = self.scope.iter().find(|(k, _)| k.as_str() != n && k.eq_ignore_ascii_case(n));
+        match same {
+            Some((k, (e, _))) => format!("; `{k}` is {} (names are case-sensitive)", e.kind()),
+            None => String::new(),
         }
     }
 
@@ -370,7 +469,7 @@ impl Checker<'_> {
         }
         let want = self.model.coordinates[c.index()].dims.div(Dims::TIME);
         let Some(x) = self.scalar_in(value, want, &format!("`{name}'`")) else { return };
-        if let Some(v) = self.deps(&x).acceleration_violation() {
+        if let Some(v) = self.deps(&x).kinematic_violation(true) {
             return self.error(value.span, format!("a kinematic equation cannot depend on {v}"));
         }
         self.model.coordinates[c.index()].qdot = Qdot::Given(x);
@@ -383,7 +482,7 @@ impl Checker<'_> {
             VectorTarget::Named => {}
             VectorTarget::Position(from, to) => {
                 let Some(v) = self.vector_in(&a.value, Dims::LENGTH, "a position") else { return };
-                if let Some(x) = self.deps_vec(&v).motion_violation() {
+                if let Some(x) = self.deps_vec(&v).kinematic_violation(false) {
                     return self.error(a.value.span, format!("a position cannot depend on {x}"));
                 }
                 if from == to {
@@ -401,7 +500,7 @@ impl Checker<'_> {
                 let (want, what) = if vel { (Dims::VELOCITY, "a velocity") } else { (Dims::ACCELERATION, "an acceleration") };
                 let Some(v) = self.vector_in(&a.value, want, what) else { return };
                 let deps = self.deps_vec(&v);
-                let bad = if vel { deps.acceleration_violation() } else { deps.reaction.as_ref().map(|n| format!("reaction `{n}`")) };
+                let bad = if vel { deps.kinematic_violation(true) } else { deps.reaction.as_ref().map(|n| format!("reaction `{n}`")) };
                 if let Some(x) = bad {
                     return self.error(a.value.span, format!("{what} cannot depend on {x}"));
                 }
@@ -410,7 +509,7 @@ impl Checker<'_> {
             }
             VectorTarget::AngularVelocity(fa, fb) => {
                 let Some(v) = self.vector_in(&a.value, Dims::RATE, "an angular velocity") else { return };
-                if let Some(x) = self.deps_vec(&v).acceleration_violation() {
+                if let Some(x) = self.deps_vec(&v).kinematic_violation(true) {
                     return self.error(a.value.span, format!("an angular velocity cannot depend on {x}"));
                 }
                 self.given_angvel.push((fa, fb, a.name.span));
@@ -637,7 +736,7 @@ impl Checker<'_> {
             _ => return self.error(span, "both sides of a constraint must be scalars, or both vectors"),
         };
         let deps: Vec<Deps> = residuals.iter().map(|r| self.deps(r)).collect();
-        if let Some(v) = deps.iter().find_map(Deps::acceleration_violation) {
+        if let Some(v) = deps.iter().find_map(|d| d.kinematic_violation(true)) {
             return self.error(span, format!("a constraint cannot depend on {v}"));
         }
         let kind = if deps.iter().any(|d| d.speed.is_some() || d.aux.is_some()) {
@@ -896,7 +995,7 @@ impl Checker<'_> {
 
     fn angle(&mut self, e: &ast::Expr) -> Option<Expr> {
         let a = self.scalar_in(e, Dims::NONE, "an angle (radians)")?;
-        if let Some(x) = self.deps(&a).motion_violation() {
+        if let Some(x) = self.deps(&a).kinematic_violation(false) {
             self.error(e.span, format!("an orientation angle cannot depend on {x}; it is a function of coordinates and time"));
             return None;
         }
@@ -1069,7 +1168,7 @@ impl Checker<'_> {
                     if !d.is_none() {
                         return self.error(args[2].value.span, "direction cosines are dimensionless");
                     }
-                    if let Some(v) = self.deps(&x).motion_violation() {
+                    if let Some(v) = self.deps(&x).kinematic_violation(false) {
                         return self.error(args[2].value.span, format!("direction cosines cannot depend on {v}"));
                     }
                     m[i][j] = x;
