@@ -380,3 +380,17 @@ fn inputs_in_kinematics_are_rejected_where_written() {
     // In a load it is what an input is for.
     warnings(format!("{base}P_O_P> = L*A1>\nforce(P, T/(1 m)*N1>)\n"));
 }
+
+#[test]
+fn long_chains_of_definitions_check() {
+    // A generated N-segment model defines each segment from the last.
+    let n = 3000;
+    let text = model(&format!(
+        "X0 = Q\nR0> = L*A1>\nfor i = 1:{n}\n  X{{i}} = X{{i-1}} + Q\n  R{{i}}> = R{{i-1}}> + L*A1>\nend\noutput K = X{n} + dot(R{n}>, N1>)/(1 m)"
+    ));
+    compile(text).unwrap_or_else(|e| panic!("{}", e.lines().next().unwrap_or_default()));
+    // And a cycle as long is an error, not an overflow.
+    let text = model(&format!("for i = 1:{n}\n  X{{i}} = X{{i-1}} + Q\nend\nX0 = X{n}\noutput K = X0"));
+    let r = compile(text).unwrap_err();
+    assert!(first_error(&r).contains("in terms of itself") || first_error(&r).contains("too deeply"), "{r}");
+}

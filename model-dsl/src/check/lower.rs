@@ -99,6 +99,73 @@ impl Checker<'_> {
         }
     }
 
+    /// Lowers the pending named definitions `e` depends on, transitively,
+    /// dependencies before dependents, without recursing per definition.
+    fn lower_pending_deps(&mut self, e: &ast::Expr) {
+        // (kind, name, children pushed): kind 0 scalar, 1 vector, 2 dyadic.
+        let mut stack: Vec<(u8, String, Span, bool)> = Vec::new();
+        let mut seen = std::collections::HashSet::new();
+        let push_refs = |c: &Self, e: &ast::Expr, stack: &mut Vec<(u8, String, Span, bool)>| {
+            let mut refs = Vec::new();
+            c.def_refs(e, &mut refs);
+            stack.extend(refs.into_iter().rev().map(|(k, n, s)| (k, n, s, false)));
+        };
+        push_refs(self, e, &mut stack);
+        while let Some((kind, name, span, expanded)) = stack.pop() {
+            if expanded {
+                let _ = match kind {
+                    0 => self.scalar_def(&name, span).is_some(),
+                    1 => self.vector_def(&name, span).is_some(),
+                    _ => self.dyadic_def(&name, span).is_some(),
+                };
+                continue;
+            }
+            if !seen.insert((kind, name.clone())) {
+                continue;
+            }
+            let def = match kind {
+                0 => self.scalar_defs.get(&name),
+                1 => self.vector_defs.get(&name),
+                _ => self.dyadic_defs.get(&name),
+            };
+            let Some(def) = def.filter(|d| d.state == DefState::Pending) else { continue };
+            let stmts = self.stmts;
+            let value = match &stmts[def.stmt].kind {
+                ast::StmtKind::AssignScalar(a) | ast::StmtKind::AssignVector(a) | ast::StmtKind::AssignDyadic(a) => &a.value,
+                _ => continue,
+            };
+            stack.push((kind, name, span, true));
+            push_refs(self, value, &mut stack);
+        }
+    }
+
+    /// The named definitions an expression mentions, in source order.
+    fn def_refs(&self, e: &ast::Expr, out: &mut Vec<(u8, String, Span)>) {
+        let scalar = |n: &Name, out: &mut Vec<(u8, String, Span)>| {
+            let s = n.as_str();
+            if !self.scope.contains_key(s) && !self.geo.contains_key(s) && self.scalar_defs.contains_key(s) {
+                out.push((0, s.to_string(), n.span));
+            }
+        };
+        match &e.kind {
+            ExprKind::Name(n) | ExprKind::Derivative(n, _) => scalar(n, out),
+            ExprKind::Vector(n) if self.vector_defs.contains_key(n.as_str()) => out.push((1, n.as_str().to_string(), n.span)),
+            ExprKind::Dyadic(n) if self.dyadic_defs.contains_key(n.as_str()) => out.push((2, n.as_str().to_string(), n.span)),
+            ExprKind::Neg(x) => self.def_refs(x, out),
+            ExprKind::Binary(_, a, b) => {
+                self.def_refs(a, out);
+                self.def_refs(b, out);
+            }
+            ExprKind::Chain(a, rest) => {
+                self.def_refs(a, out);
+                rest.iter().for_each(|(_, b)| self.def_refs(b, out));
+            }
+            ExprKind::Call(_, args) => args.iter().for_each(|a| self.def_refs(&a.value, out)),
+            ExprKind::Matrix(rows) => rows.iter().flatten().for_each(|x| self.def_refs(x, out)),
+            _ => {}
+        }
+    }
+
     fn type_error<T>(&mut self, span: Span, wanted: &str, got: &Value) -> Option<T> {
         let t = self.text(span);
         self.error(span, format!("expected {wanted}, but `{t}` is {}", got.what()));
@@ -238,8 +305,14 @@ impl Checker<'_> {
             }
             DefState::Pending => {
                 self.scalar_defs.get_mut(name)?.state = DefState::InProgress;
-                let ast::StmtKind::AssignScalar(a) = &self.stmts[def.stmt].kind else { unreachable!() };
+                let stmts = self.stmts;
+                let ast::StmtKind::AssignScalar(a) = &stmts[def.stmt].kind else { unreachable!() };
+                self.def_depth += 1;
+                if self.def_depth > DEF_DEPTH_RECURSIVE {
+                    self.lower_pending_deps(&a.value);
+                }
                 let res = self.scalar(&a.value);
+                self.def_depth -= 1;
                 let state = match &res {
                     Some((e, d)) => {
                         // A cycle found inside marks this definition failed already.
@@ -274,8 +347,14 @@ impl Checker<'_> {
             }
             DefState::Pending => {
                 self.vector_defs.get_mut(name)?.state = DefState::InProgress;
-                let ast::StmtKind::AssignVector(a) = &self.stmts[def.stmt].kind else { unreachable!() };
+                let stmts = self.stmts;
+                let ast::StmtKind::AssignVector(a) = &stmts[def.stmt].kind else { unreachable!() };
+                self.def_depth += 1;
+                if self.def_depth > DEF_DEPTH_RECURSIVE {
+                    self.lower_pending_deps(&a.value);
+                }
                 let res = self.vector(&a.value);
+                self.def_depth -= 1;
                 let state = match &res {
                     Some((e, d)) if self.vector_defs[name].state != DefState::Failed => {
                         let id = self.model.vectors.len() as u32;
@@ -305,8 +384,14 @@ impl Checker<'_> {
             }
             DefState::Pending => {
                 self.dyadic_defs.get_mut(name)?.state = DefState::InProgress;
-                let ast::StmtKind::AssignDyadic(a) = &self.stmts[def.stmt].kind else { unreachable!() };
+                let stmts = self.stmts;
+                let ast::StmtKind::AssignDyadic(a) = &stmts[def.stmt].kind else { unreachable!() };
+                self.def_depth += 1;
+                if self.def_depth > DEF_DEPTH_RECURSIVE {
+                    self.lower_pending_deps(&a.value);
+                }
                 let res = self.dyadic(&a.value);
+                self.def_depth -= 1;
                 let state = match &res {
                     Some((e, d)) if self.dyadic_defs[name].state != DefState::Failed => {
                         let id = self.model.dyadics.len() as u32;
@@ -832,6 +917,13 @@ impl Checker<'_> {
         }
     }
 }
+
+/// Named definitions lowered inside one another (on first use) up to this
+/// depth recurse; deeper, each one's pending dependencies are lowered first,
+/// deepest first, from an explicit stack: a generated chain of thousands
+/// (`X{i} = X{i-1} + ...`) then needs no deeper stack than a short one,
+/// while ordinary models lower exactly as they always did.
+const DEF_DEPTH_RECURSIVE: usize = 16;
 
 /// Chains longer than this are lowered to balanced trees (see
 /// `lower_chain`); shorter ones keep the left-to-right tree of the text, so

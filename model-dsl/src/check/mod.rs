@@ -120,6 +120,8 @@ pub(crate) struct Checker<'a> {
     /// Named definitions used by nothing: (where, name, 0 scalar / 1 vector /
     /// 2 dyadic).
     pub(crate) unused: Vec<(Span, String, u8)>,
+    /// Named definitions being lowered inside one another right now.
+    pub(crate) def_depth: usize,
 }
 
 /// The result of checking: the model (if there were no errors), its spans and
@@ -172,6 +174,7 @@ pub fn check_with(sources: &SourceMap, stmts: &[Stmt], name: &str, incomplete: b
         failed: Default::default(),
         incomplete,
         unused: Vec::new(),
+        def_depth: 0,
     };
     c.declare();
     c.statements();
