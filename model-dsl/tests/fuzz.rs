@@ -631,3 +631,164 @@ fn mutants_never_panic_and_errors_are_located() {
     }
     panic!("{} fuzz failures:{report}", failures.len());
 }
+
+/// A valid model that the hostile cases below extend or corrupt.
+const HOSTILE_BASE: &str = "\
+newtonian N
+bodies A
+points O
+constants L = 1 m, M = 2 kg, I1 : kg*m^2 = 0.1
+coordinates Q
+speeds U
+specified T : N*m
+mass A = M
+inertia A, I1, I1, I1
+simprot(N, A, 3, Q)
+Q' = U
+P_O_AO> = L*A1>
+torque(N/A, T*N3>)
+";
+
+/// A deep expression: nesting of random kinds, sometimes past the limit.
+fn deep_expr(rng: &mut Rng) -> String {
+    let depth = if rng.random_bool(0.3) { rng.random_range(60..3000) } else { rng.random_range(1..70) };
+    let mut open = String::new();
+    let mut close = Vec::new();
+    for _ in 0..depth {
+        let (o, c) = *pick(rng, &[("(", ")"), ("sin(", ")"), ("-", ""), ("+ -", ""), ("2^", ""), ("dot(N1>, N1>*", ")"), ("abs(", ")"), ("(1 + ", ")"), ("[", "]")]);
+        open.push_str(o);
+        close.push(c);
+    }
+    close.reverse();
+    let inner = *pick(rng, &["Q", "U*1 s", "L/(1 m)", "0", "2"]);
+    format!("output K = {open}{inner}{}", close.concat())
+}
+
+/// A long flat expression: up to tens of thousands of operands.
+fn long_expr(rng: &mut Rng) -> String {
+    let n = if rng.random_bool(0.2) { rng.random_range(1000..30_000) } else { rng.random_range(2..300) };
+    let mut s = String::from("output K = Q");
+    for _ in 0..n {
+        s.push_str(*pick(rng, &[" + ", " - ", "*", "/", " + -"]));
+        s.push_str(*pick(rng, &["Q", "U*1 s", "L/(1 m)", "2", "(Q + 1)", "dot(A1>, N1>)"]));
+    }
+    s
+}
+
+/// Nested `for` blocks, sometimes past the limit.
+fn deep_for(rng: &mut Rng) -> String {
+    let depth = if rng.random_bool(0.3) { rng.random_range(60..5000) } else { rng.random_range(1..64) };
+    let mut s = String::new();
+    for k in 0..depth {
+        s.push_str(&format!("for v{k} = 1:{}\n", rng.random_range(1..3)));
+    }
+    s.push_str("X{v0} = 1\n");
+    s.push_str(&"end\n".repeat(if rng.random_bool(0.9) { depth } else { rng.random_range(0..depth + 2) }));
+    s
+}
+
+/// The base model with hostile bytes spliced in: NUL, CR, BOM, non-ASCII,
+/// control characters, and bytes that are not UTF-8.
+fn hostile_bytes(rng: &mut Rng) -> Vec<u8> {
+    let mut bytes = format!("{HOSTILE_BASE}output K = 2*Q\n").into_bytes();
+    let inserts: &[&[u8]] = &[
+        b"\0", b"\r", b"\r\n", "\u{feff}".as_bytes(), "\u{41e}".as_bytes(), "é".as_bytes(), "\u{2028}".as_bytes(),
+        "\u{202e}".as_bytes(), b"\x1b[31m", b"\x07", b"\xff", b"\xc3", b"\xed\xa0\x80", b"\xf0\x9f", "\u{2212}".as_bytes(),
+    ];
+    for _ in 0..rng.random_range(1..6) {
+        let at = rng.random_range(0..=bytes.len());
+        let ins = *pick(rng, inserts);
+        bytes.splice(at..at, ins.iter().copied());
+    }
+    if rng.random_bool(0.2) {
+        // Every line end a lone CR.
+        bytes = bytes.into_iter().map(|b| if b == b'\n' { b'\r' } else { b }).collect();
+    }
+    bytes
+}
+
+/// Checks one file on a 2 MiB thread within `limit`: no panic, no hang, and
+/// a rejected model's errors located (`PATH:LINE:COL: error:`).
+fn check_hostile_file(path: &Path, limit: Duration) -> Result<(), String> {
+    let p = path.to_path_buf();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let started = Instant::now();
+    std::thread::Builder::new()
+        .stack_size(2 << 20)
+        .spawn(move || {
+            let r = catch_unwind(AssertUnwindSafe(|| match model_dsl::compile_path(&p) {
+                Ok(c) => Ok(c.warnings.render(&c.sources)),
+                Err(e) => Err((matches!(e, CompileError::Io(_)), e.render())),
+            }));
+            let _ = tx.send(r);
+        })
+        .map_err(|e| format!("spawn: {e}"))?;
+    let r = rx.recv_timeout(limit).map_err(|_| format!("no answer within {limit:?}"))?;
+    let r = r.map_err(|_| "panic".to_string())?;
+    if started.elapsed() > limit {
+        return Err(format!("took {:?}", started.elapsed()));
+    }
+    let prefix = format!("{}:", path.display());
+    match r {
+        Ok(_) => Ok(()),
+        Err((true, m)) => Err(format!("an I/O error for a readable file: {m}")),
+        Err((false, rendered)) => {
+            let errors: Vec<&str> = rendered.lines().filter(|l| l.contains(": error: ")).collect();
+            if errors.is_empty() {
+                return Err(format!("rejected without an error:\n{rendered}"));
+            }
+            for e in errors {
+                let located = e.strip_prefix(&prefix).and_then(|rest| {
+                    let mut it = rest.splitn(3, ':');
+                    let line = it.next()?.parse::<usize>().ok()?;
+                    let col = it.next()?.parse::<usize>().ok()?;
+                    (line > 0 && col > 0 && it.next()?.starts_with(" error: ")).then_some(())
+                });
+                if located.is_none() {
+                    return Err(format!("not located: `{e}`"));
+                }
+            }
+            if rendered.chars().any(|c| c.is_control() && c != '\n' && c != '\t') {
+                return Err(format!("raw control character in:\n{rendered:?}"));
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Deep and long expressions, deep `for` nests and hostile bytes (the
+/// generators above), each checked on a 2 MiB stack: no panic, no stack
+/// overflow, a located error when rejected, an answer within a time bound.
+/// 48 cases by default with a fixed seed; `PROPTEST_CASES=N` runs N (and
+/// `GSIM_FUZZ_SEED` picks another seed).
+#[test]
+fn hostile_inputs_end_in_located_errors_in_bounded_time() {
+    let cases = env_u64("PROPTEST_CASES").unwrap_or(48);
+    let seed = env_u64("GSIM_FUZZ_SEED").unwrap_or(DEFAULT_SEED);
+    let mut rng = Rng::seed_from_u64(seed ^ 0x686f_7374);
+    let dir = std::env::temp_dir().join(format!("gsim-hostile-fuzz-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("scratch folder");
+    // Generous for debug builds on a loaded machine; release takes a fraction.
+    let limit = Duration::from_secs(30);
+    let mut failures = Vec::new();
+    for case in 0..cases {
+        let kind = case % 4;
+        let bytes = match kind {
+            0 => format!("{HOSTILE_BASE}{}\n", deep_expr(&mut rng)).into_bytes(),
+            1 => format!("{HOSTILE_BASE}{}\n", long_expr(&mut rng)).into_bytes(),
+            2 => format!("{HOSTILE_BASE}{}", deep_for(&mut rng)).into_bytes(),
+            _ => hostile_bytes(&mut rng),
+        };
+        let path = dir.join(format!("case{case}.gmodel"));
+        std::fs::write(&path, &bytes).expect("write case");
+        if let Err(why) = check_hostile_file(&path, limit) {
+            failures.push(format!("case {case} (kind {kind}, kept in {}): {why}", path.display()));
+        } else {
+            let _ = std::fs::remove_file(&path);
+        }
+    }
+    if failures.is_empty() {
+        let _ = std::fs::remove_dir(&dir);
+    }
+    assert!(failures.is_empty(), "seed {seed:#x}:\n{}", failures.join("\n"));
+}
