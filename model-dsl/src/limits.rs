@@ -14,10 +14,13 @@
 pub const MAX_NESTING: usize = 64;
 
 /// Largest file accepted, the root model and each included file alike.
+/// Checking costs about 1.3 s and 100 MB per MiB of statements (release
+/// build), so a model at the limit takes some 20 s and 1.6 GB.
 pub const MAX_FILE_BYTES: u64 = 16 << 20;
 
-/// Largest total of all files of one model (root and includes).
-pub const MAX_MODEL_BYTES: u64 = 32 << 20;
+/// Largest total of all files of one model (root and includes): the same
+/// bound on the whole model as on one file.
+pub const MAX_MODEL_BYTES: u64 = 16 << 20;
 
 /// Deepest chain of includes (a file including a file including ...).
 pub const MAX_INCLUDE_DEPTH: usize = 64;

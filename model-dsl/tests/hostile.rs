@@ -252,7 +252,7 @@ fn sizes_are_limited() {
     let r = compile(big).unwrap_err();
     assert!(first_error(&r).contains("the model is too large"), "{r}");
     // Several files, each under the limit, together over the model's limit.
-    let part = "% padding padding padding padding padding padding padding\n".repeat(200_000);
+    let part = "% padding padding padding padding padding padding padding\n".repeat(100_000);
     for k in 0..3 {
         dir.write(&format!("p{k}.gmodel"), &part);
     }
