@@ -387,6 +387,9 @@ fn autolev_hint(src: &str) -> Option<&'static str> {
     })
 }
 
+/// One operand of a `^` chain: the signs before it, and the operand.
+type Segment<'i> = (Vec<Pair<'i, Rule>>, Option<Pair<'i, Rule>>);
+
 /// Conversion context: the file and the byte offset of the statement.
 struct Cx {
     file: FileId,
@@ -717,7 +720,8 @@ impl Cx {
     /// Signs and a `^` chain: `-a ^ -b ^ c` is `-(a ^ (-(b ^ c)))` (`^` binds
     /// tighter than a sign, and to the right), as in Autolev.
     fn factor<'i>(&self, pairs: &mut Peekable<Pairs<'i, Rule>>, depth: usize) -> Expr {
-        let mut segments: Vec<(Vec<Pair<'i, Rule>>, Option<Pair<'i, Rule>>)> = Vec::new();
+        // Each `^` operand with the signs before it.
+        let mut segments: Vec<Segment<'i>> = Vec::new();
         let mut levels = depth;
         let mut too_deep: Option<Span> = None;
         loop {

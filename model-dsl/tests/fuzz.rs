@@ -669,8 +669,11 @@ fn long_expr(rng: &mut Rng) -> String {
     let n = if rng.random_bool(0.2) { rng.random_range(1000..30_000) } else { rng.random_range(2..300) };
     let mut s = String::from("output K = Q");
     for _ in 0..n {
-        s.push_str(*pick(rng, &[" + ", " - ", "*", "/", " + -"]));
-        s.push_str(*pick(rng, &["Q", "U*1 s", "L/(1 m)", "2", "(Q + 1)", "dot(A1>, N1>)"]));
+        const OPS: &[&str] = &[" + ", " - ", "*", "/", " + -"];
+        const OPERANDS: &[&str] = &["Q", "U*1 s", "L/(1 m)", "2", "(Q + 1)", "dot(A1>, N1>)"];
+        let (op, operand) = (OPS[rng.random_range(0..OPS.len())], OPERANDS[rng.random_range(0..OPERANDS.len())]);
+        s.push_str(op);
+        s.push_str(operand);
     }
     s
 }
