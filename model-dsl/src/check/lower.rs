@@ -79,6 +79,7 @@ impl Checker<'_> {
                 other => return self.type_error(x.span, "a scalar, vector or dyadic", &other),
             }),
             ExprKind::Binary(op, a, b) => self.lower_binary(*op, a, b, e.span),
+            ExprKind::Chain(first, rest) => self.lower_chain(first, rest),
             ExprKind::Call(n, args) => self.lower_call(n, args, e.span),
             ExprKind::Matrix(rows) => {
                 let mut out = Vec::new();
@@ -95,6 +96,73 @@ impl Checker<'_> {
                 self.error(e.span, "a set `{...}` can only name the locks of a variant");
                 None
             }
+        }
+    }
+
+    /// Lowers the pending named definitions `e` depends on, transitively,
+    /// dependencies before dependents, without recursing per definition.
+    fn lower_pending_deps(&mut self, e: &ast::Expr) {
+        // (kind, name, children pushed): kind 0 scalar, 1 vector, 2 dyadic.
+        let mut stack: Vec<(u8, String, Span, bool)> = Vec::new();
+        let mut seen = std::collections::HashSet::new();
+        let push_refs = |c: &Self, e: &ast::Expr, stack: &mut Vec<(u8, String, Span, bool)>| {
+            let mut refs = Vec::new();
+            c.def_refs(e, &mut refs);
+            stack.extend(refs.into_iter().rev().map(|(k, n, s)| (k, n, s, false)));
+        };
+        push_refs(self, e, &mut stack);
+        while let Some((kind, name, span, expanded)) = stack.pop() {
+            if expanded {
+                let _ = match kind {
+                    0 => self.scalar_def(&name, span).is_some(),
+                    1 => self.vector_def(&name, span).is_some(),
+                    _ => self.dyadic_def(&name, span).is_some(),
+                };
+                continue;
+            }
+            if !seen.insert((kind, name.clone())) {
+                continue;
+            }
+            let def = match kind {
+                0 => self.scalar_defs.get(&name),
+                1 => self.vector_defs.get(&name),
+                _ => self.dyadic_defs.get(&name),
+            };
+            let Some(def) = def.filter(|d| d.state == DefState::Pending) else { continue };
+            let stmts = self.stmts;
+            let value = match &stmts[def.stmt].kind {
+                ast::StmtKind::AssignScalar(a) | ast::StmtKind::AssignVector(a) | ast::StmtKind::AssignDyadic(a) => &a.value,
+                _ => continue,
+            };
+            stack.push((kind, name, span, true));
+            push_refs(self, value, &mut stack);
+        }
+    }
+
+    /// The named definitions an expression mentions, in source order.
+    fn def_refs(&self, e: &ast::Expr, out: &mut Vec<(u8, String, Span)>) {
+        let scalar = |n: &Name, out: &mut Vec<(u8, String, Span)>| {
+            let s = n.as_str();
+            if !self.scope.contains_key(s) && !self.geo.contains_key(s) && self.scalar_defs.contains_key(s) {
+                out.push((0, s.to_string(), n.span));
+            }
+        };
+        match &e.kind {
+            ExprKind::Name(n) | ExprKind::Derivative(n, _) => scalar(n, out),
+            ExprKind::Vector(n) if self.vector_defs.contains_key(n.as_str()) => out.push((1, n.as_str().to_string(), n.span)),
+            ExprKind::Dyadic(n) if self.dyadic_defs.contains_key(n.as_str()) => out.push((2, n.as_str().to_string(), n.span)),
+            ExprKind::Neg(x) => self.def_refs(x, out),
+            ExprKind::Binary(_, a, b) => {
+                self.def_refs(a, out);
+                self.def_refs(b, out);
+            }
+            ExprKind::Chain(a, rest) => {
+                self.def_refs(a, out);
+                rest.iter().for_each(|(_, b)| self.def_refs(b, out));
+            }
+            ExprKind::Call(_, args) => args.iter().for_each(|a| self.def_refs(&a.value, out)),
+            ExprKind::Matrix(rows) => rows.iter().flatten().for_each(|x| self.def_refs(x, out)),
+            _ => {}
         }
     }
 
@@ -237,8 +305,14 @@ impl Checker<'_> {
             }
             DefState::Pending => {
                 self.scalar_defs.get_mut(name)?.state = DefState::InProgress;
-                let ast::StmtKind::AssignScalar(a) = &self.stmts[def.stmt].kind else { unreachable!() };
+                let stmts = self.stmts;
+                let ast::StmtKind::AssignScalar(a) = &stmts[def.stmt].kind else { unreachable!() };
+                self.def_depth += 1;
+                if self.def_depth > DEF_DEPTH_RECURSIVE {
+                    self.lower_pending_deps(&a.value);
+                }
                 let res = self.scalar(&a.value);
+                self.def_depth -= 1;
                 let state = match &res {
                     Some((e, d)) => {
                         // A cycle found inside marks this definition failed already.
@@ -273,8 +347,14 @@ impl Checker<'_> {
             }
             DefState::Pending => {
                 self.vector_defs.get_mut(name)?.state = DefState::InProgress;
-                let ast::StmtKind::AssignVector(a) = &self.stmts[def.stmt].kind else { unreachable!() };
+                let stmts = self.stmts;
+                let ast::StmtKind::AssignVector(a) = &stmts[def.stmt].kind else { unreachable!() };
+                self.def_depth += 1;
+                if self.def_depth > DEF_DEPTH_RECURSIVE {
+                    self.lower_pending_deps(&a.value);
+                }
                 let res = self.vector(&a.value);
+                self.def_depth -= 1;
                 let state = match &res {
                     Some((e, d)) if self.vector_defs[name].state != DefState::Failed => {
                         let id = self.model.vectors.len() as u32;
@@ -304,8 +384,14 @@ impl Checker<'_> {
             }
             DefState::Pending => {
                 self.dyadic_defs.get_mut(name)?.state = DefState::InProgress;
-                let ast::StmtKind::AssignDyadic(a) = &self.stmts[def.stmt].kind else { unreachable!() };
+                let stmts = self.stmts;
+                let ast::StmtKind::AssignDyadic(a) = &stmts[def.stmt].kind else { unreachable!() };
+                self.def_depth += 1;
+                if self.def_depth > DEF_DEPTH_RECURSIVE {
+                    self.lower_pending_deps(&a.value);
+                }
                 let res = self.dyadic(&a.value);
+                self.def_depth -= 1;
                 let state = match &res {
                     Some((e, d)) if self.dyadic_defs[name].state != DefState::Failed => {
                         let id = self.model.dyadics.len() as u32;
@@ -427,6 +513,55 @@ impl Checker<'_> {
         let x = self.lower(a);
         let y = self.lower(b);
         let (x, y) = (x?, y?);
+        self.combine(op, x, y, (a.span, is_zero_literal(a)), b, span)
+    }
+
+    /// A chain `a op b op c ...` (one precedence level), combined left to
+    /// right exactly as nested binary operations would be, without recursion
+    /// per operand. Up to [`BALANCE_ABOVE`] operands the result is the same
+    /// left-leaning tree as `((a op b) op c) ...`; a longer one (generated
+    /// models sum thousands of terms) becomes a balanced tree of the same
+    /// value, so that nothing downstream recurses thousands of levels deep.
+    fn lower_chain(&mut self, first: &ast::Expr, rest: &[(BinOp, ast::Expr)]) -> Option<Value> {
+        let mut vals = Vec::with_capacity(rest.len() + 1);
+        let mut ok = true;
+        for e in std::iter::once(first).chain(rest.iter().map(|(_, e)| e)) {
+            match self.lower(e) {
+                Some(v) => vals.push(v),
+                None => ok = false,
+            }
+        }
+        if !ok {
+            return None;
+        }
+        let long = vals.len() > BALANCE_ABOVE;
+        let start = first.span;
+        let mut left_end = first.span.end;
+        let mut it = vals.iter();
+        let v0 = it.next()?;
+        let mut acc = if long { shallow(v0) } else { v0.clone() };
+        for ((op, b), v) in rest.iter().zip(it) {
+            let y = if long { shallow(v) } else { v.clone() };
+            let left = (Span { end: left_end, ..start }, left_end == first.span.end && is_zero_literal(first));
+            let span = Span { end: b.span.end, ..start };
+            acc = self.combine(*op, acc, y, left, b, span)?;
+            if long {
+                acc = shallow(&acc);
+            }
+            left_end = b.span.end;
+        }
+        if !long {
+            return Some(acc);
+        }
+        let ops: Vec<BinOp> = std::iter::once(BinOp::Add).chain(rest.iter().map(|(op, _)| *op)).collect();
+        Some(balanced_chain(vals, &ops, acc))
+    }
+
+    /// Type and unit rules of one binary operation on lowered operands; `a`
+    /// is the left operand's span and whether it is a literal `0`.
+    fn combine(&mut self, op: BinOp, x: Value, y: Value, a: (Span, bool), b: &ast::Expr, span: Span) -> Option<Value> {
+        let (a_span, a_zero) = a;
+        let a = SpanOnly { span: a_span };
         let mismatch = |c: &mut Self, dx: Dims, dy: Dims| {
             let (ta, tb) = (c.text(a.span), c.text(b.span));
             c.error(span, format!("units don't match: `{ta}` is in {dx} but `{tb}` is in {dy}"));
@@ -437,7 +572,7 @@ impl Checker<'_> {
                 let sub = op == BinOp::Sub;
                 match (x, y) {
                     (Value::Scalar(p, dp), Value::Scalar(q, dq)) => {
-                        let (za, zb) = (is_zero_literal(a), is_zero_literal(b));
+                        let (za, zb) = (a_zero, is_zero_literal(b));
                         if dp != dq && !za && !zb {
                             return mismatch(self, dp, dq);
                         }
@@ -783,6 +918,131 @@ impl Checker<'_> {
     }
 }
 
+/// Named definitions lowered inside one another (on first use) up to this
+/// depth recurse; deeper, each one's pending dependencies are lowered first,
+/// deepest first, from an explicit stack: a generated chain of thousands
+/// (`X{i} = X{i-1} + ...`) then needs no deeper stack than a short one,
+/// while ordinary models lower exactly as they always did.
+const DEF_DEPTH_RECURSIVE: usize = 16;
+
+/// Chains longer than this are lowered to balanced trees (see
+/// `lower_chain`); shorter ones keep the left-to-right tree of the text, so
+/// that hand-written models lower exactly as they always did.
+const BALANCE_ABOVE: usize = 64;
+
+/// Only a span: what `combine` needs of its left operand.
+struct SpanOnly {
+    span: Span,
+}
+
+/// A stand-in with the same kind and dimensions but a one-node expression, for
+/// checking a long chain's types and units without building its left-leaning
+/// tree. The zero vector stays itself: it fits any unit.
+fn shallow(v: &Value) -> Value {
+    match v {
+        Value::Scalar(_, d) => Value::Scalar(Expr::Num(1.0), *d),
+        Value::Vector(VecExpr::Zero, d) => Value::Vector(VecExpr::Zero, *d),
+        Value::Vector(_, d) => Value::Vector(VecExpr::Basis(FrameId(0), 0), *d),
+        Value::Dyadic(_, d) => Value::Dyadic(DyadExpr::Named(DyadicId(0)), *d),
+        Value::Matrix(_) => Value::Matrix(Vec::new()),
+        other => other.clone(),
+    }
+}
+
+/// The balanced tree of a long chain whose types and units have been checked
+/// (`checked` is the stand-in result, for its kind and dimensions). `ops[k]`
+/// joins operand `k` to those before it (`ops[0]` is ignored).
+fn balanced_chain(vals: Vec<Value>, ops: &[BinOp], checked: Value) -> Value {
+    let sum = matches!(ops.get(1), Some(BinOp::Add | BinOp::Sub));
+    if sum {
+        // Checked: every operand is of the result's kind.
+        match checked {
+            Value::Scalar(_, d) => {
+                let terms: Vec<(bool, Expr)> = vals
+                    .into_iter()
+                    .zip(ops)
+                    .map(|(v, op)| (*op == BinOp::Sub, if let Value::Scalar(e, _) = v { e } else { Expr::Num(0.0) }))
+                    .collect();
+                Value::Scalar(balance(terms, &|a, b| Expr::Add(Box::new(a), Box::new(b)), &|a, b| Expr::Sub(Box::new(a), Box::new(b))), d)
+            }
+            Value::Vector(_, d) => {
+                let terms: Vec<(bool, VecExpr)> = vals
+                    .into_iter()
+                    .zip(ops)
+                    .map(|(v, op)| (*op == BinOp::Sub, if let Value::Vector(e, _) = v { e } else { VecExpr::Zero }))
+                    .collect();
+                let add = |a, b| VecExpr::Add(Box::new(a), Box::new(b));
+                let sub = |a, b| VecExpr::Sub(Box::new(a), Box::new(b));
+                Value::Vector(balance(terms, &add, &sub), d)
+            }
+            Value::Dyadic(_, d) => {
+                let terms: Vec<(bool, DyadExpr)> = vals
+                    .into_iter()
+                    .zip(ops)
+                    .map(|(v, op)| {
+                        let e = if let Value::Dyadic(e, _) = v { e } else { DyadExpr::Named(DyadicId(0)) };
+                        (*op == BinOp::Sub, e)
+                    })
+                    .collect();
+                let add = |a, b| DyadExpr::Add(Box::new(a), Box::new(b));
+                let sub = |a, b| DyadExpr::Sub(Box::new(a), Box::new(b));
+                Value::Dyadic(balance(terms, &add, &sub), d)
+            }
+            other => other,
+        }
+    } else {
+        // A checked product has at most one vector or dyadic factor, never a
+        // divisor: the scalars' product (balanced) scales it.
+        let mut scalars: Vec<(bool, Expr)> = Vec::new();
+        let mut other = None;
+        for (v, op) in vals.into_iter().zip(ops) {
+            match v {
+                Value::Scalar(e, _) => {
+                    if scalars.is_empty() && *op == BinOp::Div {
+                        scalars.push((false, Expr::Num(1.0)));
+                    }
+                    scalars.push((*op == BinOp::Div, e));
+                }
+                v => other = Some(v),
+            }
+        }
+        let mul = |a, b| Expr::Mul(Box::new(a), Box::new(b));
+        let div = |a, b| Expr::Div(Box::new(a), Box::new(b));
+        let s = if scalars.is_empty() { Expr::Num(1.0) } else { balance(scalars, &mul, &div) };
+        match (other, checked) {
+            (Some(Value::Vector(v, _)), Value::Vector(_, d)) => Value::Vector(VecExpr::Scale(Box::new(s), Box::new(v)), d),
+            (Some(Value::Dyadic(v, _)), Value::Dyadic(_, d)) => Value::Dyadic(DyadExpr::Scale(Box::new(s), Box::new(v)), d),
+            (_, Value::Scalar(_, d)) => Value::Scalar(s, d),
+            (_, checked) => checked,
+        }
+    }
+}
+
+/// `t0 ± t1 ± t2 ...` (or `* /`) as a tree of depth log2(n): `terms[k].0` says
+/// whether term `k` is subtracted (divided); the first term's flag is
+/// ignored. Splitting at a subtracted term flips the signs after it:
+/// `L - (t_m + ...)` with every later sign reversed.
+fn balance<T>(terms: Vec<(bool, T)>, add: &dyn Fn(T, T) -> T, sub: &dyn Fn(T, T) -> T) -> T {
+    fn go<T>(terms: &mut Vec<Option<T>>, flags: &[bool], lo: usize, hi: usize, flip: bool, add: &dyn Fn(T, T) -> T, sub: &dyn Fn(T, T) -> T) -> T {
+        if hi - lo == 1 {
+            return terms[lo].take().expect("each term used once");
+        }
+        let mid = lo + (hi - lo) / 2;
+        let left = go(terms, flags, lo, mid, flip, add, sub);
+        if flags[mid] != flip {
+            let right = go(terms, flags, mid, hi, !flip, add, sub);
+            sub(left, right)
+        } else {
+            let right = go(terms, flags, mid, hi, flip, add, sub);
+            add(left, right)
+        }
+    }
+    let flags: Vec<bool> = terms.iter().map(|(f, _)| *f).collect();
+    let n = terms.len();
+    let mut slots: Vec<Option<T>> = terms.into_iter().map(|(_, t)| Some(t)).collect();
+    go(&mut slots, &flags, 0, n, false, add, sub)
+}
+
 /// The value of a plain number literal (possibly negated).
 pub(crate) fn literal_number(e: &ast::Expr) -> Option<f64> {
     match &e.kind {
@@ -807,5 +1067,28 @@ pub(crate) fn is_zero_literal(e: &ast::Expr) -> bool {
         ExprKind::Number(v) => *v == 0.0,
         ExprKind::Neg(x) => is_zero_literal(x),
         _ => false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::balance;
+
+    /// The balanced tree has the value of the left-to-right one, for every
+    /// pattern of signs (exact here: small integers).
+    #[test]
+    fn balanced_chains_keep_their_value() {
+        for n in 1..80usize {
+            for pattern in [0u64, u64::MAX, 0x5555_5555_5555_5555, 0x0f0f_1234_f0f0_4321, 0x8000_0000_0000_0001] {
+                let terms: Vec<(bool, f64)> = (0..n).map(|k| (pattern >> (k % 64) & 1 == 1, (k * 7 % 13) as f64 + 1.0)).collect();
+                let expect = terms.iter().skip(1).fold(terms[0].1, |acc, (sub, x)| if *sub { acc - x } else { acc + x });
+                let got = balance(terms.clone(), &|a, b| a + b, &|a, b| a - b);
+                assert_eq!(got, expect, "n = {n}, pattern {pattern:#x}");
+                // Products: powers of two divide exactly.
+                let terms: Vec<(bool, f64)> = terms.iter().map(|(d, x)| (*d, 2f64.powi(*x as i32 % 5))).collect();
+                let expect = terms.iter().skip(1).fold(terms[0].1, |acc, (div, x)| if *div { acc / x } else { acc * x });
+                assert_eq!(balance(terms, &|a, b| a * b, &|a, b| a / b), expect, "n = {n}");
+            }
+        }
     }
 }

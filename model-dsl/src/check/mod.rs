@@ -113,6 +113,15 @@ pub(crate) struct Checker<'a> {
     /// equation" for these: the user did write X, and its own error says why it
     /// did not take.
     pub(crate) failed: std::collections::HashSet<declare::Key>,
+    /// Statements were lost before checking (syntax errors, unreadable
+    /// includes): "X is missing" errors are skipped, since the lost statement
+    /// may be what defines X, and its own error is the one to fix.
+    pub(crate) incomplete: bool,
+    /// Named definitions used by nothing: (where, name, 0 scalar / 1 vector /
+    /// 2 dyadic).
+    pub(crate) unused: Vec<(Span, String, u8)>,
+    /// Named definitions being lowered inside one another right now.
+    pub(crate) def_depth: usize,
 }
 
 /// The result of checking: the model (if there were no errors), its spans and
@@ -129,6 +138,12 @@ pub struct Checked {
 
 /// Checks expanded statements (see [`crate::expand`]).
 pub fn check(sources: &SourceMap, stmts: &[Stmt], name: &str) -> Checked {
+    check_with(sources, stmts, name, false)
+}
+
+/// [`check`], told whether statements were lost to earlier errors (then
+/// whatever they might have defined is not reported missing).
+pub fn check_with(sources: &SourceMap, stmts: &[Stmt], name: &str, incomplete: bool) -> Checked {
     let mut c = Checker {
         sources,
         stmts,
@@ -157,10 +172,14 @@ pub fn check(sources: &SourceMap, stmts: &[Stmt], name: &str) -> Checked {
         pending_joint_springs: Vec::new(),
         broken_locks: Default::default(),
         failed: Default::default(),
+        incomplete,
+        unused: Vec::new(),
+        def_depth: 0,
     };
     c.declare();
     c.statements();
     c.validate();
+    c.warn_unused();
     let model = if c.diags.has_errors() { None } else { Some(c.model) };
     Checked { model, spans: c.spans, diagnostics: c.diags }
 }
