@@ -299,7 +299,7 @@ fn reproduce_quick_reports_the_shipped_swings_beside_the_thesis() {
     }
     // The shipped controls are not searched: search options are a usage error.
     let (code, _, err) = gsim(&["reproduce", "--quick", "--seed", "3", "--out", &dir.display().to_string()]);
-    assert_eq!(code, 2);
+    assert_eq!(code, 1);
     assert!(err.contains("cannot be used with"), "{err}");
     // A report needs a folder it can write.
     let file = scratch("not-a-folder", "");

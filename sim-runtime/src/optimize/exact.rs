@@ -4,9 +4,9 @@
 //! A resumed run must end with bit-for-bit the result of an uninterrupted
 //! one, so the checkpointed state must round-trip exactly. serde_json writes
 //! floats with the shortest round-trip digits, but its default parser (without
-//! the `float_roundtrip` feature, which this workspace does not enable) is not
-//! correctly rounded: about one random `f64` in ten in `[0, 1)` comes back one
-//! ulp off. It also writes non-finite values as `null`, which it cannot read
+//! the `float_roundtrip` feature, which this workspace enables but a crate
+//! reusing this one need not) is not correctly rounded: about one random `f64`
+//! in ten in `[0, 1)` comes back one ulp off. It also writes non-finite values as `null`, which it cannot read
 //! back into an `f64`. This codec therefore writes each float as a JSON
 //! *string* holding Rust's shortest round-trip representation (`"0.25"`,
 //! `"0.11954258300911547"`, `"1e-7"`, `"inf"`, `"-inf"`, `"NaN"`), which Rust's

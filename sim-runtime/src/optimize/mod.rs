@@ -33,7 +33,8 @@
 //!   generation (atomically) and [`Runner::resume`] continues such a run with
 //!   exactly the result of an uninterrupted one. Floats in checkpoints are
 //!   written as strings holding Rust's shortest round-trip representation,
-//!   because serde_json's default float parser is not correctly rounded.
+//!   because serde_json's default float parser is not correctly rounded
+//!   (see [`exact`]).
 //!   A checkpoint is a file anyone can edit, so resuming checks every field
 //!   ([`Optimizer::validate`]) before the state is used: a damaged or edited
 //!   checkpoint is an [`OptimizeError::Invalid`], never a panic or a run
