@@ -233,7 +233,11 @@ impl Arena {
     /// Fails when the arena holds more than [`MAX_NODES`] nodes: a model
     /// that large would exhaust memory before its equations are done.
     pub fn check_size(&self) -> Result<(), crate::DeriveError> {
-        if self.nodes.len() > MAX_NODES {
+        self.check_size_within(MAX_NODES)
+    }
+
+    fn check_size_within(&self, limit: usize) -> Result<(), crate::DeriveError> {
+        if self.nodes.len() > limit {
             return Err(crate::DeriveError::TooLarge { nodes: self.nodes.len() });
         }
         Ok(())
@@ -812,6 +816,19 @@ mod tests {
             Sym::Speed(i) => format!("u{i}"),
             other => format!("{other:?}"),
         })
+    }
+
+    #[test]
+    fn an_arena_past_its_limit_is_a_derivation_error() {
+        let mut a = Arena::new();
+        let x = a.sym(Sym::Coord(0));
+        let _ = a.add(x, x);
+        let n = a.len();
+        assert!(a.check_size_within(n).is_ok());
+        let e = a.check_size_within(n - 1).unwrap_err();
+        assert!(matches!(e, crate::DeriveError::TooLarge { nodes } if nodes == n), "{e:?}");
+        assert!(e.to_string().contains("memory bound"), "{e}");
+        assert!(a.check_size().is_ok());
     }
 
     #[test]

@@ -46,3 +46,22 @@ pub fn finish() {
 pub fn current() -> Option<Stage> {
     CURRENT.lock().ok().and_then(|c| c.clone())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_derivation_reports_its_steps_and_clears_them() {
+        let model = model_dsl::compile_path(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/teaching/double-pendulum3d.gmodel"))
+            .expect("the model checks")
+            .model;
+        report("a step", 2, 5, 7);
+        let s = current().expect("a step");
+        assert_eq!((s.what, s.done, s.total, s.nodes), ("a step", 2, 5, 7));
+        crate::derive(&model).expect("derives");
+        // Other tests may derive at the same time; this one's derive ended
+        // with a finish, so at most another's step is left.
+        assert!(current().is_none_or(|s| s.what != "a step"));
+    }
+}

@@ -171,7 +171,12 @@ fn interrupt_on_sigint() -> Option<Arc<AtomicBool>> {
 
 /// The command line that continues an interrupted run.
 fn resume_command() -> String {
-    let mut args: Vec<String> = std::env::args().filter(|a| a != "--force").collect();
+    resume_command_of(std::env::args())
+}
+
+/// [`resume_command`] of the arguments `args`.
+pub(crate) fn resume_command_of(args: impl Iterator<Item = String>) -> String {
+    let mut args: Vec<String> = args.filter(|a| a != "--force").collect();
     if !args.iter().any(|a| a == "--resume") {
         args.push("--resume".into());
     }

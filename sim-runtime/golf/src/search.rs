@@ -68,6 +68,10 @@ pub struct SearchConfig {
     /// Start CMA-ES at these (full) controls with a step of [`START_SIGMA`]
     /// of each range: a local refinement; restarts still sample the box.
     pub start: Option<Vec<f64>>,
+    /// On resume, continue with the checkpoint's seed whatever `seed` says
+    /// (a command line's `--resume` without `--seed`); otherwise a resume
+    /// with another seed is refused.
+    pub seed_from_checkpoint: bool,
     /// Raised (by a SIGINT handler) to stop after the generation in hand,
     /// its checkpoint written: the report's stop reason is then
     /// [`StopReason::Interrupted`](sim_runtime::optimize::StopReason::Interrupted).
@@ -202,7 +206,15 @@ where
 {
     let mut runner: Runner<'_, O> = if config.resume {
         let path: &Path = config.checkpoint.as_deref().ok_or_else(|| StudyError::Search("a resume needs the checkpoint of the run".into()))?;
-        Runner::resume_checked(path, identity).map_err(|e| StudyError::Search(resume_error(&e, config.method)))?
+        let fail = |e: OptimizeError| StudyError::Search(resume_error(&e, config.method));
+        let mut expected = identity.clone();
+        if config.seed_from_checkpoint {
+            let stored = Runner::<O>::resume(path).map_err(fail)?.identity().get("seed").cloned();
+            if let (Some(seed), Some(e)) = (stored, expected.as_object_mut()) {
+                e.insert("seed".into(), seed);
+            }
+        }
+        Runner::resume_checked(path, &expected).map_err(fail)?
     } else {
         let mut r = Runner::new(fresh()?).with_identity(identity.clone());
         if let Some(p) = &config.checkpoint {

@@ -361,3 +361,130 @@ impl Setup {
         v
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::Value;
+    use sim_runtime::drive::Method;
+
+    /// splitmix64: a fixed-seed stream for the mutations.
+    struct Draws(u64);
+
+    impl Draws {
+        fn next(&mut self) -> u64 {
+            self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^ (z >> 31)
+        }
+        fn below(&mut self, n: usize) -> usize {
+            (self.next() % n as u64) as usize
+        }
+    }
+
+    /// Every leaf of `v` (and every array and object), as a JSON pointer.
+    fn places(v: &Value, at: String, out: &mut Vec<String>) {
+        match v {
+            Value::Object(m) => {
+                for (k, x) in m {
+                    places(x, format!("{at}/{}", k.replace('~', "~0").replace('/', "~1")), out);
+                }
+            }
+            Value::Array(a) => {
+                for (i, x) in a.iter().enumerate() {
+                    places(x, format!("{at}/{i}"), out);
+                }
+            }
+            _ => {}
+        }
+        if !at.is_empty() {
+            out.push(at);
+        }
+    }
+
+    /// A plausible wrong value for what `old` is.
+    fn hostile(old: &Value, d: &mut Draws) -> Option<Value> {
+        let numbers = [-1.0, 0.0, 1e300, -1e300, 1e-300, 99.0, 7.0, 0.5];
+        let strings = ["", "NO_SUCH_NAME", "../../etc/passwd", "/dev/zero", "WRIST.stop", "EQNS1", "TORSO.onset"];
+        Some(match (old, d.below(4)) {
+            (_, 0) => return None, // removed
+            (Value::Number(_), _) => numbers[d.below(numbers.len())].into(),
+            (Value::String(_), 1) => Value::from(numbers[d.below(numbers.len())]),
+            (Value::String(_), _) => strings[d.below(strings.len())].into(),
+            (Value::Array(a), _) => Value::Array(a.iter().take(d.below(a.len() + 2)).cloned().chain(a.first().cloned()).collect()),
+            (Value::Object(_), _) => Value::Object(serde_json::Map::new()),
+            (_, _) => Value::Null,
+        })
+    }
+
+    #[test]
+    fn hostile_scenarios_end_in_an_error_or_a_swing_never_a_panic() {
+        let mut reference: Value = serde_json::from_str(models::GOLFER6_SWING).unwrap();
+        let models_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models");
+        reference["model"] = models_dir.join("golfer6.gmodel").display().to_string().into();
+        reference["clubs"]["rigid"]["model"] = models_dir.join("golfer6-rigid.gmodel").display().to_string().into();
+        reference["club_replay"]["model"] = models_dir.join("club4.gmodel").display().to_string().into();
+        let mut all = Vec::new();
+        places(&reference, String::new(), &mut all);
+        let dir = std::env::temp_dir().join(format!("gsim-hostile-scenarios-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let cases: usize = std::env::var("GSIM_SCENARIO_FUZZ_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(100);
+        let mut d = Draws(2026);
+        let (mut refused, mut swung) = (0, 0);
+        for case in 0..cases {
+            let mut s = reference.clone();
+            let mut edits = Vec::new();
+            for _ in 0..1 + d.below(3) {
+                let at = all[d.below(all.len())].clone();
+                let Some(old) = s.pointer(&at).cloned() else { continue };
+                let (parent, key) = at.rsplit_once('/').unwrap();
+                match hostile(&old, &mut d) {
+                    Some(new) => *s.pointer_mut(&at).unwrap() = new,
+                    None => match s.pointer_mut(if parent.is_empty() { "" } else { parent }) {
+                        Some(Value::Object(m)) => {
+                            m.remove(key);
+                        }
+                        Some(Value::Array(a)) => {
+                            let _ = key.parse::<usize>().ok().filter(|&i| i < a.len()).map(|i| a.remove(i));
+                        }
+                        _ => {}
+                    },
+                }
+                edits.push(at);
+            }
+            let mut text = serde_json::to_string_pretty(&s).unwrap();
+            if d.below(8) == 0 {
+                text = text.replacen("\"t_max\":", "\"t_max\": 1,\n  \"t_max\":", 1);
+                edits.push("a repeated t_max".into());
+            }
+            let file = dir.join(format!("case{case}.swing.json"));
+            std::fs::write(&file, &text).unwrap();
+            let t0 = std::time::Instant::now();
+            let outcome = std::panic::catch_unwind(|| {
+                let study = Study::open(&file, &LoadOptions::default())?;
+                let setup = study.setup(None, None)?;
+                let controls = setup.shipped_controls()?;
+                setup.simulate(&controls, Method::DEFAULT).map(|_| ())
+            });
+            let result = outcome.unwrap_or_else(|_| panic!("case {case} panicked; edits {edits:?}"));
+            assert!(t0.elapsed().as_secs() < 60, "case {case} took {:?}; edits {edits:?}", t0.elapsed());
+            match result {
+                Ok(()) => swung += 1,
+                Err(StudyError::Scenario(ScenarioError::Invalid(located))) => {
+                    refused += 1;
+                    let label = file.display().to_string();
+                    assert!(located.lines().all(|l| l.starts_with(&format!("{label}:")) || l.starts_with("error: ")), "case {case}: {located}");
+                }
+                Err(e) => {
+                    refused += 1;
+                    assert!(!e.to_string().is_empty(), "case {case}");
+                }
+            }
+        }
+        eprintln!("hostile scenarios: {refused} refused, {swung} swung");
+        // Both outcomes occur: the mutations reach the checks and past them.
+        assert!(refused > 0 && (swung > 0 || cases < 10), "refused {refused}, swung {swung}");
+    }
+}
