@@ -223,8 +223,8 @@ pub enum OptimizeError {
     Mismatch {
         /// The checkpoint path.
         path: PathBuf,
-        /// One line per differing identity key, e.g. `golfer: the
-        /// checkpoint has "medium", this run "fast"`.
+        /// One line per differing identity key, e.g. `seed: the
+        /// checkpoint has 4, this run 5`.
         differences: Vec<String>,
     },
 }
@@ -617,9 +617,14 @@ impl<'a, O: Optimizer> Runner<'a, O> {
         O: DeserializeOwned,
     {
         let path = path.as_ref().to_path_buf();
-        let text = fs::read_to_string(&path).map_err(|source| OptimizeError::Io {
+        // A bounded regular file: a FIFO or a device must not hang or
+        // exhaust the resume.
+        let text = crate::files::read_text(&path, crate::files::MAX_INPUT_BYTES).map_err(|e| OptimizeError::Io {
             path: path.clone(),
-            source,
+            source: match e {
+                crate::files::ReadError::Io(io) => io,
+                other => io::Error::other(other.to_string()),
+            },
         })?;
         let json = |source| OptimizeError::Json {
             path: path.clone(),
@@ -877,7 +882,7 @@ impl<'a, O: Optimizer> Runner<'a, O> {
             path: path.clone(),
             source,
         })?;
-        write_atomic(path, &bytes).map_err(|source| OptimizeError::Io {
+        crate::files::write_atomic(path, &bytes).map_err(|source| OptimizeError::Io {
             path: path.clone(),
             source,
         })
@@ -905,43 +910,6 @@ where
     } else {
         objective(x).into_objective_value()
     }
-}
-
-/// Writes `bytes` to `path` so that `path` always holds either the old or
-/// the new content: temporary file in the same directory, fsync, rename,
-/// fsync of the directory (Unix).
-fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    let name = path.file_name().ok_or_else(|| {
-        io::Error::new(
-            io::ErrorKind::InvalidInput,
-            "checkpoint path has no file name",
-        )
-    })?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = (|| {
-        let mut file = File::create(&tmp)?;
-        file.write_all(bytes)?;
-        file.sync_all()?;
-        drop(file);
-        fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-        return result;
-    }
-    #[cfg(unix)]
-    if let Ok(d) = File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
 }
 
 /// Test helpers shared by the optimisers' checkpoint tests: edit a real
@@ -1347,8 +1315,8 @@ mod tests {
     fn identity() -> serde_json::Value {
         serde_json::json!({
             "method": "ga",
-            "golfer": "medium",
-            "club": "driver",
+            "function": "sphere",
+            "instance": "small",
             "seed": 5,
             "controls": ["a", "b"],
             "bounds": {"lower": [0.0, 0.1], "upper": [0.3, 0.7]},
@@ -1441,9 +1409,9 @@ mod tests {
         // Every differing key is listed, and keys missing on either side.
         let path = toy_checkpoint(&dir, "toy.json", identity());
         let mut other = identity();
-        other["golfer"] = "fast".into();
+        other["function"] = "ellipsoid".into();
         other["bounds"]["upper"][1] = 0.8.into();
-        other.as_object_mut().unwrap().remove("club");
+        other.as_object_mut().unwrap().remove("instance");
         other["scenario"] = "wind".into();
         let Err(OptimizeError::Mismatch { mut differences, .. }) = Runner::<Toy>::resume_checked(&path, &other) else {
             panic!("a different identity was accepted");
@@ -1454,13 +1422,13 @@ mod tests {
             differences,
             vec![
                 r#"bounds.upper: the checkpoint has [0.3,0.7], this run [0.3,0.8]"#.to_string(),
-                r#"club: the checkpoint has "driver", this run has none"#.to_string(),
-                r#"golfer: the checkpoint has "medium", this run "fast""#.to_string(),
+                r#"function: the checkpoint has "sphere", this run "ellipsoid""#.to_string(),
+                r#"instance: the checkpoint has "small", this run has none"#.to_string(),
                 r#"scenario: the checkpoint has none, this run "wind""#.to_string(),
             ]
         );
         let message = Runner::<Toy>::resume_checked(&path, &other).err().unwrap().to_string();
-        assert!(message.contains("toy.json") && message.contains("golfer: the checkpoint has \"medium\""), "{message}");
+        assert!(message.contains("toy.json") && message.contains("function: the checkpoint has \"sphere\""), "{message}");
 
         // A checkpoint without an identity says so.
         let bare = toy_checkpoint(&dir, "bare.json", serde_json::Value::Null);
