@@ -258,25 +258,42 @@ fn report_syntax(file: FileId, base: usize, src: &str, err: pest::error::Error<R
     diags.push(d);
 }
 
+/// The bytes of `src` outside strings and comments, with their offsets:
+/// what the bracket scanners below look at.
+fn code_bytes(src: &str) -> impl Iterator<Item = (usize, u8)> + '_ {
+    let bytes = src.as_bytes();
+    let mut i = 0;
+    std::iter::from_fn(move || {
+        while i < bytes.len() {
+            let at = i;
+            i += 1;
+            match bytes[at] {
+                // A string or a comment runs to its end (a newline at the latest).
+                b'"' => {
+                    while i < bytes.len() && bytes[i] != b'"' && bytes[i] != b'\n' {
+                        i += 1;
+                    }
+                    i += 1;
+                }
+                b'%' => {
+                    while i < bytes.len() && bytes[i] != b'\n' {
+                        i += 1;
+                    }
+                    i += 1;
+                }
+                c => return Some((at, c)),
+            }
+        }
+        None
+    })
+}
+
 /// Byte offset in `src` of the first bracket that opens more than
 /// [`MAX_NESTING`] levels (outside strings and comments), if any.
 fn too_deep_at(src: &str) -> Option<usize> {
-    let bytes = src.as_bytes();
     let mut depth = 0usize;
-    let mut i = 0;
-    while i < bytes.len() {
-        match bytes[i] {
-            b'"' => {
-                i += 1;
-                while i < bytes.len() && bytes[i] != b'"' && bytes[i] != b'\n' {
-                    i += 1;
-                }
-            }
-            b'%' => {
-                while i < bytes.len() && bytes[i] != b'\n' {
-                    i += 1;
-                }
-            }
+    for (i, c) in code_bytes(src) {
+        match c {
             b'(' | b'[' | b'{' => {
                 depth += 1;
                 if depth > MAX_NESTING {
@@ -286,7 +303,6 @@ fn too_deep_at(src: &str) -> Option<usize> {
             b')' | b']' | b'}' => depth = depth.saturating_sub(1),
             _ => {}
         }
-        i += 1;
     }
     None
 }
@@ -295,23 +311,10 @@ fn too_deep_at(src: &str) -> Option<usize> {
 /// strings and comments), if any.
 fn unclosed_bracket(src: &str) -> Option<usize> {
     let mut stack: Vec<(usize, u8)> = Vec::new();
-    let bytes = src.as_bytes();
-    let mut i = 0;
-    while i < bytes.len() {
-        match bytes[i] {
-            b'"' => {
-                i += 1;
-                while i < bytes.len() && bytes[i] != b'"' && bytes[i] != b'\n' {
-                    i += 1;
-                }
-            }
-            b'%' => {
-                while i < bytes.len() && bytes[i] != b'\n' {
-                    i += 1;
-                }
-            }
-            c @ (b'(' | b'[' | b'{') => stack.push((i, c)),
-            c @ (b')' | b']' | b'}') => {
+    for (i, c) in code_bytes(src) {
+        match c {
+            b'(' | b'[' | b'{' => stack.push((i, c)),
+            b')' | b']' | b'}' => {
                 let open = match c {
                     b')' => b'(',
                     b']' => b'[',
@@ -323,7 +326,6 @@ fn unclosed_bracket(src: &str) -> Option<usize> {
             }
             _ => {}
         }
-        i += 1;
     }
     stack.last().map(|(at, _)| *at)
 }

@@ -15,6 +15,8 @@
 //! fixed (`GSIM_FUZZ_SEED` overrides it), so a failure is reproducible: it is
 //! printed, minimised, and written to the temporary folder.
 
+mod common;
+
 use model_dsl::{CompileError, Severity, compile_str};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -632,22 +634,8 @@ fn mutants_never_panic_and_errors_are_located() {
     panic!("{} fuzz failures:{report}", failures.len());
 }
 
-/// A valid model that the hostile cases below extend or corrupt.
-const HOSTILE_BASE: &str = "\
-newtonian N
-bodies A
-points O
-constants L = 1 m, M = 2 kg, I1 : kg*m^2 = 0.1
-coordinates Q
-speeds U
-specified T : N*m
-mass A = M
-inertia A, I1, I1, I1
-simprot(N, A, 3, Q)
-Q' = U
-P_O_AO> = L*A1>
-torque(N/A, T*N3>)
-";
+/// The valid model the hostile cases below extend or corrupt.
+use common::ONE_BODY as HOSTILE_BASE;
 
 /// A deep expression: nesting of random kinds, sometimes past the limit.
 fn deep_expr(rng: &mut Rng) -> String {

@@ -3,25 +3,13 @@
 //! overflow, a hang or unbounded memory. Every case runs on a 2 MiB thread,
 //! the default stack of a spawned thread and of the test harness.
 
-use model_dsl::{CompileError, Severity, compile_path, compile_str};
+use model_dsl::{CompileError, compile_path, compile_str};
 use std::path::{Path, PathBuf};
 
+mod common;
+
 /// A valid model: one body turning about N3, with an input torque.
-const BASE: &str = "\
-newtonian N
-bodies A
-points O
-constants L = 1 m, M = 2 kg, I1 : kg*m^2 = 0.1
-coordinates Q
-speeds U
-specified T : N*m
-mass A = M
-inertia A, I1, I1, I1
-simprot(N, A, 3, Q)
-Q' = U
-P_O_AO> = L*A1>
-torque(N/A, T*N3>)
-";
+use common::ONE_BODY as BASE;
 
 /// Runs `f` on a thread with a 2 MiB stack.
 fn small_stack<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> T {

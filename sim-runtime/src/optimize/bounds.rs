@@ -31,6 +31,17 @@ impl Bounds {
         Ok(bounds)
     }
 
+    /// [`validate`](Bounds::validate), and `n` variables: what an
+    /// optimiser's configuration asks of bounds that may come from a
+    /// checkpoint (deserialising skips [`Bounds::new`]).
+    pub fn validate_for(&self, n: usize) -> Result<(), ConfigError> {
+        self.validate()?;
+        if self.dimension() != n {
+            return Err(ConfigError::DimensionMismatch { what: "bounds", expected: n, found: self.dimension() });
+        }
+        Ok(())
+    }
+
     /// Checks the invariants of [`Bounds::new`] again. Deserialisation
     /// bypasses the constructor, so bounds read from a checkpoint are only
     /// trustworthy after this: inverted or NaN bounds would make `clamp`

@@ -198,15 +198,7 @@ impl CmaesConfig {
             return Err(ConfigError::invalid("sigma", "must be finite and positive"));
         }
         if let Some(b) = &self.bounds {
-            // Bounds read from a checkpoint skipped `Bounds::new`.
-            b.validate()?;
-            if b.dimension() != n {
-                return Err(ConfigError::DimensionMismatch {
-                    what: "bounds",
-                    expected: n,
-                    found: b.dimension(),
-                });
-            }
+            b.validate_for(n)?;
             if !b.contains(&self.mean) {
                 return Err(ConfigError::invalid("mean", "must lie within the bounds"));
             }

@@ -152,15 +152,7 @@ impl GaConfig {
             ));
         }
         if let Some(b) = &self.bounds {
-            // Bounds read from a checkpoint skipped `Bounds::new`.
-            b.validate()?;
-            if b.dimension() != n {
-                return Err(ConfigError::DimensionMismatch {
-                    what: "bounds",
-                    expected: n,
-                    found: b.dimension(),
-                });
-            }
+            b.validate_for(n)?;
         }
         Ok(())
     }

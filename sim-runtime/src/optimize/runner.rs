@@ -25,8 +25,7 @@
 //! which of these failed ([`OptimizeError`]), so that a caller can give a
 //! hint that fits.
 
-use std::fs::{self, File};
-use std::io::{self, Write};
+use std::io;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -917,6 +916,7 @@ where
 #[cfg(test)]
 pub(crate) mod testing {
     use super::*;
+    use std::fs;
     use crate::optimize::random::stream;
     use rand::RngExt;
     use serde_json::Value;
@@ -1082,6 +1082,7 @@ pub(crate) mod testing {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::fs;
     use crate::optimize::random::stream;
     use rand::RngExt;
 
