@@ -134,6 +134,13 @@ pub fn check_unique_keys(text: &str) -> Result<(), String> {
     }
 }
 
+/// Parses JSON `text` as a `T`, refusing an object that repeats a key
+/// ([`check_unique_keys`]); the error is serde_json's message (located).
+pub fn json_from_str<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+    check_unique_keys(text)?;
+    serde_json::from_str(text).map_err(|e| e.to_string())
+}
+
 /// A visitor of any JSON value that fails on a repeated key.
 struct UniqueKeys;
 
@@ -288,6 +295,11 @@ impl FolderLock {
 mod tests {
     use super::*;
 
+    /// Held by the test that spawns a process and the one that drops a
+    /// lock: a child forked in between shares the lock's open file until it
+    /// execs, so the drop would not release it yet.
+    static SPAWN_OR_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
     fn scratch(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("gsim-files-{}-{name}", std::process::id()));
         let _ = fs::remove_dir_all(&d);
@@ -328,6 +340,7 @@ mod tests {
     fn a_fifo_is_refused_without_blocking() {
         let d = scratch("fifo");
         let p = d.join("pipe");
+        let _serial = SPAWN_OR_LOCK.lock().unwrap_or_else(|e| e.into_inner());
         let made = std::process::Command::new("mkfifo").arg(&p).status();
         if !made.is_ok_and(|s| s.success()) {
             return; // no mkfifo on this machine: nothing to test
@@ -355,6 +368,7 @@ mod tests {
     #[test]
     fn a_folder_is_locked_once_until_the_lock_drops() {
         let d = scratch("lock");
+        let _serial = SPAWN_OR_LOCK.lock().unwrap_or_else(|e| e.into_inner());
         let first = FolderLock::acquire(&d).unwrap();
         let e = FolderLock::acquire(&d).unwrap_err();
         assert!(e.contains(&format!("(process {})", std::process::id())), "{e}");
