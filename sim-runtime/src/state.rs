@@ -65,8 +65,7 @@ impl State {
     /// Reads STATE JSON text against a model; `file` names it in errors.
     pub fn parse(text: &str, file: &str, info: &ModelInfo) -> Result<State, StateError> {
         let err = |problems: Vec<String>| StateError { file: file.to_string(), problems };
-        crate::files::check_unique_keys(text).map_err(|e| err(vec![format!("not a STATE JSON file: {e}")]))?;
-        let s: StateFile = serde_json::from_str(text).map_err(|e| err(vec![format!("not a STATE JSON file: {e}")]))?;
+        let s: StateFile = crate::files::json_from_str(text).map_err(|e| err(vec![format!("not a STATE JSON file: {e}")]))?;
         let mut x = State::initial(info).x;
         let nq = info.coordinates.len();
         let nu = info.speeds.len();

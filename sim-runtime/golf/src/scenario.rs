@@ -313,8 +313,7 @@ impl Scenario {
 
     /// A scenario from its JSON text; `path` names it in errors.
     pub fn parse(text: &str, path: &str) -> Result<Scenario, ScenarioError> {
-        sim_runtime::files::check_unique_keys(text).map_err(|message| ScenarioError::Format { path: path.to_string(), message })?;
-        serde_json::from_str(text).map_err(|e| ScenarioError::Format { path: path.to_string(), message: e.to_string() })
+        sim_runtime::files::json_from_str(text).map_err(|message| ScenarioError::Format { path: path.to_string(), message })
     }
 
     /// The model file a club is simulated with (relative to the scenario).
@@ -670,8 +669,7 @@ impl Scenario {
         let mut sources = vec![ScenarioSource { label: label.to_string(), text: text.to_string() }];
         let mut patches: Vec<serde_json::Value> = Vec::new();
         let parse = |text: &str, label: &str| -> Result<serde_json::Value, ScenarioError> {
-            sim_runtime::files::check_unique_keys(text).map_err(|m| format(label, m))?;
-            serde_json::from_str(text).map_err(|e| format(label, e.to_string()))
+            sim_runtime::files::json_from_str(text).map_err(|m| format(label, m))
         };
         let mut current = parse(text, label)?;
         loop {

@@ -207,14 +207,14 @@ where
     let mut runner: Runner<'_, O> = if config.resume {
         let path: &Path = config.checkpoint.as_deref().ok_or_else(|| StudyError::Search("a resume needs the checkpoint of the run".into()))?;
         let fail = |e: OptimizeError| StudyError::Search(resume_error(&e, config.method));
+        let runner = Runner::<O>::resume(path).map_err(fail)?;
         let mut expected = identity.clone();
-        if config.seed_from_checkpoint {
-            let stored = Runner::<O>::resume(path).map_err(fail)?.identity().get("seed").cloned();
-            if let (Some(seed), Some(e)) = (stored, expected.as_object_mut()) {
-                e.insert("seed".into(), seed);
-            }
+        if config.seed_from_checkpoint
+            && let (Some(seed), Some(e)) = (runner.identity().get("seed").cloned(), expected.as_object_mut())
+        {
+            e.insert("seed".into(), seed);
         }
-        Runner::resume_checked(path, &expected).map_err(fail)?
+        runner.check_identity(&expected).map_err(fail)?
     } else {
         let mut r = Runner::new(fresh()?).with_identity(identity.clone());
         if let Some(p) = &config.checkpoint {

@@ -308,8 +308,7 @@ impl Setup {
     /// JSON (its `controls`).
     pub fn controls_from_file(&self, file: &Path) -> Result<Vec<f64>, StudyError> {
         let text = sim_runtime::files::read_text(file, sim_runtime::files::MAX_INPUT_BYTES).map_err(|e| StudyError::io("read", file, e))?;
-        sim_runtime::files::check_unique_keys(&text).map_err(|e| StudyError::io("read", file, e))?;
-        let v: Value = serde_json::from_str(&text).map_err(|e| StudyError::io("read", file, e))?;
+        let v: Value = sim_runtime::files::json_from_str(&text).map_err(|e| StudyError::io("read", file, e))?;
         let obj = v.get("controls").unwrap_or(&v);
         let named: BTreeMap<String, f64> = serde_json::from_value(obj.clone())
             .map_err(|e| StudyError::io("read", file, format!("controls must be an object of name to seconds: {e}")))?;

@@ -683,13 +683,23 @@ impl<'a, O: Optimizer> Runner<'a, O> {
     where
         O: DeserializeOwned,
     {
-        let runner = Self::resume(path.as_ref())?;
-        let differences = identity_differences(&runner.identity, expected);
+        Self::resume(path)?.check_identity(expected)
+    }
+
+    /// This runner, if it records the run identity `expected` (compared as
+    /// in [`resume_checked`](Runner::resume_checked)); for a caller that
+    /// reads the stored identity before deciding what to expect.
+    ///
+    /// # Errors
+    ///
+    /// [`OptimizeError::Mismatch`] listing every difference.
+    pub fn check_identity(self, expected: &serde_json::Value) -> Result<Self, OptimizeError> {
+        let differences = identity_differences(&self.identity, expected);
         if differences.is_empty() {
-            Ok(runner)
+            Ok(self)
         } else {
             Err(OptimizeError::Mismatch {
-                path: path.as_ref().to_path_buf(),
+                path: self.checkpoint.clone().unwrap_or_default(),
                 differences,
             })
         }
