@@ -2,7 +2,7 @@
 //! `gsim-golf` that print what it computes (summaries, JSON, progress).
 
 use crate::{Reported, ScenarioArg, Search, Who};
-use gsim_golf::search::{SearchConfig, opt_json, search, write_outputs};
+use gsim_golf::search::{SearchConfig, opt_json, prepare_run_dir, search, write_outputs};
 use gsim_golf::{Setup, Simulated, StudyError};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::{Map, Value, json};
@@ -121,38 +121,13 @@ pub(crate) struct OptimizeOutput<'a> {
     pub(crate) force: bool,
 }
 
-/// The files `gsim optimize --out` writes.
-const OPTIMIZE_OUTPUTS: [&str; 5] = ["checkpoint.json", "controls.json", "history.csv", "history.png", "history.svg"];
-
-/// Prepares `--out` before any search: the folder exists, this run alone
-/// holds it, it takes files, and it does not hold an earlier run's results
-/// unless they are continued (`--resume`) or replaced (`--force`).
+/// Prepares `--out` before any search (see [`prepare_run_dir`]).
 fn prepare_out(out: &OptimizeOutput<'_>) -> Result<Option<sim_runtime::files::FolderLock>, Reported> {
-    let Some(dir) = out.dir else {
-        if out.resume {
-            return Err(Reported("error: --resume needs --out DIR, the folder of the run to resume".into()));
-        }
-        return Ok(None);
-    };
-    std::fs::create_dir_all(dir).map_err(|e| Reported::from(StudyError::io("create", dir, e)))?;
-    let lock = sim_runtime::files::FolderLock::acquire(dir).map_err(|e| Reported(format!("error: {e}")))?;
-    let checkpoint = dir.join("checkpoint.json");
-    if out.resume {
-        if !checkpoint.exists() {
-            return Err(Reported(format!("error: nothing to resume: {} does not exist (a run started with --out {} writes it after its first generation)", checkpoint.display(), dir.display())));
-        }
-    } else if !out.force {
-        let earlier: Vec<&str> = OPTIMIZE_OUTPUTS.iter().copied().filter(|n| dir.join(n).exists()).collect();
-        if !earlier.is_empty() {
-            return Err(Reported(format!(
-                "error: {} holds an earlier run ({}): continue it with --resume, replace it with --force, or choose another --out",
-                dir.display(),
-                earlier.join(", ")
-            )));
-        }
+    match out.dir {
+        Some(dir) => Ok(Some(prepare_run_dir(dir, out.resume, out.force)?)),
+        None if out.resume => Err(Reported("error: --resume needs --out DIR, the folder of the run to resume".into())),
+        None => Ok(None),
     }
-    sim_runtime::files::check_writable(dir, &OPTIMIZE_OUTPUTS).map_err(|e| Reported::from(StudyError::io("write into", dir, e)))?;
-    Ok(Some(lock))
 }
 
 /// The first Ctrl-C raises the flag (the search ends after the generation in

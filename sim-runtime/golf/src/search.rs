@@ -285,6 +285,40 @@ pub fn opt_json(setup: &Setup, method: SearchMethod, found: &Found, wall_s: f64)
     })
 }
 
+/// The files a search writes into its folder.
+pub const RUN_OUTPUTS: [&str; 5] = ["checkpoint.json", "controls.json", "history.csv", "history.png", "history.svg"];
+
+/// Prepares the folder of a search before it starts: the folder exists,
+/// this process alone holds it (the lock lives as long as the returned
+/// value), every output can be written there, and it holds no earlier run's
+/// results unless they are continued (`resume`: its checkpoint must exist)
+/// or replaced (`force`).
+pub fn prepare_run_dir(dir: &Path, resume: bool, force: bool) -> Result<sim_runtime::files::FolderLock, StudyError> {
+    std::fs::create_dir_all(dir).map_err(|e| StudyError::io("create", dir, e))?;
+    let lock = sim_runtime::files::FolderLock::acquire(dir).map_err(StudyError::Search)?;
+    let checkpoint = dir.join("checkpoint.json");
+    if resume {
+        if !checkpoint.exists() {
+            return Err(StudyError::Search(format!(
+                "nothing to resume: {} does not exist (a run started with --out {} writes it after its first generation)",
+                checkpoint.display(),
+                dir.display()
+            )));
+        }
+    } else if !force {
+        let earlier: Vec<&str> = RUN_OUTPUTS.iter().copied().filter(|n| dir.join(n).exists()).collect();
+        if !earlier.is_empty() {
+            return Err(StudyError::Search(format!(
+                "{} holds an earlier run ({}): continue it with --resume, replace it with --force, or choose another --out",
+                dir.display(),
+                earlier.join(", ")
+            )));
+        }
+    }
+    sim_runtime::files::check_writable(dir, &RUN_OUTPUTS).map_err(|e| StudyError::io("write into", dir, e))?;
+    Ok(lock)
+}
+
 /// Writes a search's results into `dir`: `controls.json` (OPT JSON), the
 /// history (`history.csv`) and its plot (`history.png`, `history.svg`).
 pub fn write_outputs(dir: &Path, opt: &serde_json::Value, report: &Report) -> Result<(), StudyError> {
