@@ -18,7 +18,6 @@ const BUNDLED: &[&str] = &[
 ];
 
 fn main() {
-    println!("cargo::rerun-if-changed=golfer6.swing.json");
     let dir = std::path::PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("set by cargo"));
     let out = std::path::PathBuf::from(std::env::var("OUT_DIR").expect("set by cargo"));
     for rel in BUNDLED {

@@ -7,7 +7,7 @@
 #
 #   scripts/cmaes-vs-ga.sh
 #   GA_BEST=38.445 SEEDS=4 scripts/cmaes-vs-ga.sh
-#   SCENARIO=my.swing.json scripts/cmaes-vs-ga.sh    # another scenario file
+#   SCENARIO=golfer6.free-timing.swing.json scripts/cmaes-vs-ga.sh    # the other reading (or a scenario file)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --locked >&2

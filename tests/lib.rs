@@ -189,7 +189,14 @@ impl Golfer6 {
 
 /// The reference scenario for `golfer` and `club`.
 pub fn golfer6(golfer: &str, club: &str) -> Golfer6 {
-    let study = gsim_golf::Study::reference(&gsim_load::LoadOptions::default()).expect("the reference scenario");
+    golfer6_in("golfer6.swing.json", golfer, club)
+}
+
+/// A bundled scenario of the reference model (`models/SCENARIO`) for
+/// `golfer` and `club`.
+pub fn golfer6_in(scenario: &str, golfer: &str, club: &str) -> Golfer6 {
+    let bundled = models::find_scenario(scenario).expect("a bundled scenario");
+    let study = gsim_golf::Study::bundled(bundled, &gsim_load::LoadOptions::default()).expect("the bundled scenario");
     let setup = study.setup(Some(golfer), Some(club)).expect("known golfer and club");
     assert_eq!(setup.model.backend, gsim_load::Backend::Bundled, "the reference model runs compiled");
     Golfer6 { scenario: study.scenario().clone(), system: setup.model.system.clone(), constants: setup.constants }

@@ -2,7 +2,7 @@
 //! a tight reference, event convergence, determinism, compiled against
 //! interpreted equations, the switching rule and the shipped controls.
 
-use gsim_tests::{Golfer6, golfer6};
+use gsim_tests::{Golfer6, golfer6, golfer6_in};
 use gsim_golf::metrics::{SwingMetrics, measure};
 use sim_runtime::record::rows;
 use gsim_golf::objective::Objective;
@@ -185,10 +185,16 @@ fn without_muscles_the_club_never_reaches_the_ball() {
 
 #[test]
 fn shipped_controls_give_a_proper_swing_for_every_golfer_and_club() {
-    let base = golfer6("medium", "regular");
+    for scenario in gsim_golf::reproduce::THESIS_READINGS {
+        shipped_swings_are_proper(scenario);
+    }
+}
+
+fn shipped_swings_are_proper(scenario: &str) {
+    let base = golfer6_in(scenario, "medium", "regular");
     for golfer in base.scenario.golfers.keys() {
         for club in base.scenario.clubs.keys() {
-            let g = golfer6(golfer, club);
+            let g = golfer6_in(scenario, golfer, club);
             let named = g.scenario.shipped_controls(golfer, club).unwrap_or_else(|| panic!("no controls for {golfer}/{club}"));
             let controls = sim_runtime::controls::control_vector(g.system.info(), named).unwrap();
             let swing = g.swing();
@@ -213,7 +219,35 @@ fn shipped_controls_give_a_proper_swing_for_every_golfer_and_club() {
                 assert_eq!(named.get(name), Some(v), "{golfer}/{club}: fixed control {name}");
             }
             assert!(m.impact_time < g.scenario.t_max - 0.02, "{golfer}/{club}: impact at {} s, t_max {}", m.impact_time, g.scenario.t_max);
+            // The golfers are calibrated with the scenario's club and this search.
+            let cal = g.scenario.calibration.as_ref().expect("the readings calibrate their golfers");
+            if *club == cal.club {
+                let target = cal.targets[golfer];
+                assert!((m.clubhead_speed - target).abs() <= cal.tolerance, "{scenario} {golfer}/{club}: {} m/s, calibrated to {target}", m.clubhead_speed);
+            }
         }
+    }
+}
+
+#[test]
+fn the_reference_swings_keep_the_sequence_of_section_3_1_1() {
+    // Read from the controls themselves, not through the timing penalties:
+    // torso at t = 0, then the shoulder, then the wrist, whose activation
+    // ends before the arm rotation begins; torso and shoulder on to impact.
+    let g = golfer6("medium", "regular");
+    assert_eq!(g.scenario.controls.len(), 12);
+    for (pairing, c) in &g.scenario.controls {
+        assert_eq!(c["TORSO.onset"], 0.0, "{pairing}");
+        assert!(c["SHOULDER.onset"] <= c["WRIST.onset"], "{pairing}: {c:?}");
+        assert!(c["WRIST.onset"] + c["WRIST.duration"] <= c["ARMROT.onset"], "{pairing}: {c:?}");
+        for on in ["TORSO.duration", "SHOULDER.duration"] {
+            assert!(c[on] >= g.scenario.t_max, "{pairing}: {on} {}", c[on]);
+        }
+    }
+    // The other reading's swings break it: each wrist is on as the arm rotation starts.
+    let free = golfer6_in("golfer6.free-timing.swing.json", "medium", "regular");
+    for (pairing, c) in free.scenario.controls.iter().filter(|(p, _)| !p.ends_with("rigid")) {
+        assert!(c["WRIST.onset"] + c["WRIST.duration"] > c["ARMROT.onset"], "{pairing}: {c:?}");
     }
 }
 

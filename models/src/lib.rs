@@ -33,8 +33,35 @@ bundled! {
 }
 
 /// The swing scenario of the reference model (`models/golfer6.swing.json`):
-/// golfers, clubs, impact, release rules, penalties, shipped controls.
+/// golfers, clubs, impact, release rules, penalties, shipped controls. It
+/// reads §3.1.1 of the thesis as constraints on the controls.
 pub const GOLFER6_SWING: &str = include_str!("../golfer6.swing.json");
+
+/// The reference model's other reading of the thesis
+/// (`models/golfer6.free-timing.swing.json`): the stated objective alone,
+/// the wrist generator's timing free.
+pub const GOLFER6_FREE_TIMING_SWING: &str = include_str!("../golfer6.free-timing.swing.json");
+
+/// A swing scenario bundled with gsim.
+pub struct BundledScenario {
+    /// File name in `models/`.
+    pub file: &'static str,
+    /// Its JSON.
+    pub text: &'static str,
+}
+
+/// Every bundled scenario, the reference first.
+pub const SCENARIOS: &[BundledScenario] = &[
+    BundledScenario { file: "golfer6.swing.json", text: GOLFER6_SWING },
+    BundledScenario { file: "golfer6.free-timing.swing.json", text: GOLFER6_FREE_TIMING_SWING },
+];
+
+/// The bundled scenario named `name` (its file name, or `models/` and it).
+pub fn find_scenario(name: &str) -> Option<&'static BundledScenario> {
+    let name = name.replace('\\', "/");
+    let name = name.strip_prefix("models/").unwrap_or(&name);
+    SCENARIOS.iter().find(|s| s.file == name)
+}
 
 /// Where the model files were when this crate was built: the bundled
 /// scenario's model paths are relative to it.

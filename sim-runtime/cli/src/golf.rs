@@ -1,14 +1,14 @@
 //! `gsim swing`, `optimize`, `calibrate` and `reproduce`: shells over
 //! `gsim-golf` that print what it computes (summaries, JSON, progress).
 
-use crate::{Reported, ScenarioArg, Search, Who};
+use crate::{BackendArg, Reported, ScenarioArg, Search, Who};
 use gsim_golf::search::{SearchConfig, opt_json, prepare_run_dir, search, write_outputs};
 use gsim_golf::{Setup, Simulated, StudyError};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::{Map, Value, json};
 use sim_runtime::controls::control_names;
 use sim_runtime::drive::Method;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -263,10 +263,15 @@ pub(crate) fn calibrate(scenario: &ScenarioArg, search_args: &Search, from_shipp
 }
 
 /// Runs `gsim reproduce`.
-pub(crate) fn reproduce(scenario: &ScenarioArg, search_args: &Search, quick: bool, out: &Path) -> Result<(), Reported> {
-    let study = scenario.study()?;
+pub(crate) fn reproduce(scenarios: &[PathBuf], backend: BackendArg, search_args: &Search, quick: bool, out: &Path) -> Result<(), Reported> {
+    let load = backend.load_options();
+    let studies = if scenarios.is_empty() {
+        gsim_golf::reproduce::thesis_readings(&load)?
+    } else {
+        scenarios.iter().map(|f| gsim_golf::Study::open(f, &load)).collect::<Result<Vec<_>, _>>()?
+    };
     let config = gsim_golf::reproduce::ReproduceConfig { quick, out: out.to_path_buf(), search: search_args.config() };
-    let report = gsim_golf::reproduce::reproduce(&study, &config, &mut |line| errln!("{line}"))?;
+    let report = gsim_golf::reproduce::reproduce(&studies, &config, &mut |line| errln!("{line}"))?;
     outln!("wrote {}, its CSV files and plots", report.display());
     Ok(())
 }

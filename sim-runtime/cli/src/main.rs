@@ -193,8 +193,12 @@ enum Command {
         /// Folder of the report.
         #[arg(long)]
         out: PathBuf,
-        #[command(flatten)]
-        scenario: ScenarioArg,
+        /// A scenario file or bundled scenario, each a reading of the thesis reported side by side with the others, the first in full (default: golfer6.swing.json and golfer6.free-timing.swing.json).
+        #[arg(long = "scenario", value_name = "FILE")]
+        scenarios: Vec<PathBuf>,
+        /// How the models run (as for the other commands).
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendArg,
         #[command(flatten)]
         search: Search,
     },
@@ -211,7 +215,7 @@ enum Command {
 /// A scenario file and how to run its models.
 #[derive(clap::Args, Clone)]
 struct ScenarioArg {
-    /// A scenario file (golfers, clubs, penalties, controls; its model any .gmodel path, relative to the scenario) in place of models/golfer6.swing.json.
+    /// A scenario file (golfers, clubs, penalties, controls; its model any .gmodel path, relative to the scenario), or a bundled scenario's name (golfer6.free-timing.swing.json), in place of models/golfer6.swing.json.
     #[arg(long, value_name = "FILE")]
     scenario: Option<PathBuf>,
     /// How the models run: compiled code when some matches their text, else the interpreter (auto); always the interpreter; or compiled code, built into the cache when missing.
@@ -240,9 +244,15 @@ impl BackendArg {
     }
 }
 
+impl BackendArg {
+    fn load_options(self) -> gsim_load::LoadOptions {
+        gsim_load::LoadOptions { backend: self.choice(), progress: true, ..gsim_load::LoadOptions::default() }
+    }
+}
+
 impl ScenarioArg {
     fn load_options(&self) -> gsim_load::LoadOptions {
-        gsim_load::LoadOptions { backend: self.backend.choice(), progress: true, ..gsim_load::LoadOptions::default() }
+        self.backend.load_options()
     }
 
     fn study(&self) -> Result<gsim_golf::Study, Reported> {
@@ -469,7 +479,7 @@ fn run(cli: Cli) -> Result<(), Reported> {
         Command::Optimize { who, search, out, resume, force, start, json } => {
             golf::optimize(&who, &search, &golf::OptimizeOutput { dir: out.as_deref(), resume, force }, start.as_deref(), json)
         }
-        Command::Reproduce { quick, out, scenario, search } => golf::reproduce(&scenario, &search, quick, &out),
+        Command::Reproduce { quick, out, scenarios, backend, search } => golf::reproduce(&scenarios, backend, &search, quick, &out),
         Command::Calibrate { search, scenario, from_shipped, json } => golf::calibrate(&scenario, &search, from_shipped, json),
     }
 }

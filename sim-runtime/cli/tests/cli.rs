@@ -256,19 +256,36 @@ fn reproduce_quick_reports_the_shipped_swings_beside_the_thesis() {
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("REPORT.md"), "{out}");
     let report = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
-    for heading in ["## Table 3.1.2.1", "## Table 3.2.1.1", "## §3.1.3", "## §3.2.2", "## §3.1.1", "## §3.2.3", "## Reaching the ball", "## Not reproduced"] {
+    let headings = ["## Table 3.1.2.1", "## Table 3.2.1.1", "## §3.1.3", "## §3.2.2", "## §3.1.1", "## §3.2.3", "## Reaching the ball", "## Not reproduced"];
+    for heading in headings.iter().chain(&["## The readings side by side", "### Table 3.1.2.1", "## The conclusions of §4.7", "# The reading `reference` in full"]) {
         assert!(report.contains(heading), "REPORT.md lacks `{heading}`:\n{report}");
     }
-    // The thesis's value stands beside ours.
+    // Both readings, the reference first; the thesis's value beside ours.
+    assert!(report.contains("1. `reference` (`models/golfer6.swing.json`") && report.contains("2. `free-timing` (`models/golfer6.free-timing.swing.json`"), "{report}");
+    assert!(report.contains("Every cell: `reference` / `free-timing` (thesis)."), "{report}");
     assert!(report.contains("(44.98)"), "{report}");
-    for f in ["table_3_1_2_1.csv", "table_3_2_1_1.csv", "stiffness_sweep.csv", "com_position.csv", "radial_force.csv", "grip_loads.csv", "ball_reach.csv", "controls.json"]
+    // Seven conclusions, each judged for both readings and the thesis's numbers.
+    let conclusions: Vec<&str> = report.lines().filter(|l| l.starts_with("| (")).collect();
+    assert_eq!(conclusions.len(), 7, "{report}");
+    for row in &conclusions {
+        assert_eq!(row.matches("reproduced**: ").count() + row.matches("not decided: ").count(), 3, "{row}");
+    }
+    let files = ["table_3_1_2_1.csv", "table_3_2_1_1.csv", "stiffness_sweep.csv", "com_position.csv", "radial_force.csv", "grip_loads.csv", "ball_reach.csv", "controls.json"]
         .into_iter()
         .map(String::from)
-        .chain(["stiffness_sweep_slow", "stiffness_sweep_medium", "stiffness_sweep_fast", "com_L13", "com_L14", "radial_force_lead", "radial_force_toe"].iter().flat_map(|p| [format!("{p}.png"), format!("{p}.svg")]))
-    {
+        .chain(["stiffness_sweep_slow", "stiffness_sweep_medium", "stiffness_sweep_fast", "com_L13", "com_L14", "radial_force_lead", "radial_force_toe"].iter().flat_map(|p| [format!("{p}.png"), format!("{p}.svg")]));
+    // The reference reading's files beside the report, the other's in its folder.
+    for f in files.chain(["free-timing/REPORT.md".to_string(), "free-timing/table_3_1_2_1.csv".to_string(), "free-timing/radial_force_toe.svg".to_string()]) {
         let len = std::fs::metadata(dir.join(&f)).map(|m| m.len()).unwrap_or(0);
         assert!(len > 30, "{f} missing or empty");
     }
+    let other = std::fs::read_to_string(dir.join("free-timing/REPORT.md")).unwrap();
+    assert!(other.contains("scenario `models/golfer6.free-timing.swing.json`") && other.contains("## Table 3.1.2.1"), "{other}");
+    // Each reading's table holds its own swings.
+    let (code, free, err) = gsim(&["swing", "--scenario", "golfer6.free-timing.swing.json", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let free_table = std::fs::read_to_string(dir.join("free-timing/table_3_1_2_1.csv")).unwrap();
+    assert_eq!(csv_value(&free_table, "toe_down_cm,medium,regular"), json(&free)["toe_down_cm"].as_f64().unwrap());
     // Its numbers are those of the swings themselves.
     let (code, swing, err) = gsim(&["swing", "--json"]);
     assert_eq!(code, 0, "{err}");
@@ -311,22 +328,26 @@ fn reproduce_quick_reports_the_shipped_swings_beside_the_thesis() {
 #[test]
 fn reproduce_reports_the_swings_of_the_scenario_it_is_given() {
     // The reference scenario with other controls for medium/regular (the
-    // pulse-wrist swing of the README) and §3.1.1's timing penalties.
+    // other reading's, whose wrist is on to impact) and a timing penalty more.
     let mut scenario = json(&std::fs::read_to_string(models().join("golfer6.swing.json")).unwrap());
     scenario["controls"]["medium/regular"] = serde_json::json!({
-        "TORSO.onset": 0.0, "TORSO.duration": 0.5, "SHOULDER.onset": 0.0, "SHOULDER.duration": 0.5,
-        "WRIST.onset": 0.0557, "WRIST.duration": 0.0078, "ARMROT.onset": 0.1597
+        "TORSO.onset": 0.0, "TORSO.duration": 0.5, "SHOULDER.onset": 0.0428, "SHOULDER.duration": 0.5,
+        "WRIST.onset": 0.2255, "WRIST.duration": 0.177, "ARMROT.onset": 0.1798
     });
     scenario["penalties"].as_array_mut().unwrap().push(serde_json::json!({
         "name": "wrist_off_at_impact", "weight": 1000.0, "high": 0.0,
         "kind": { "on": "timing", "combination": [["WRIST.stop", 1.0], ["impact", -1.0]] }
     }));
-    let file = scratch("pulse.json", &scenario.to_string());
+    scenario["reading"] = serde_json::json!({ "name": "wrist-on", "summary": "The reference with the wrist on to impact." });
+    let file = scratch("wrist-on.json", &scenario.to_string());
     let dir = scratch_dir("reproduce-scenario");
     let (code, _, err) = gsim(&["reproduce", "--quick", "--scenario", &file, "--out", &dir.display().to_string()]);
     assert_eq!(code, 0, "{err}");
     let report = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
     assert!(report.contains(&format!("scenario `{file}`")), "{report}");
+    // One reading, and only it.
+    assert!(report.contains("The reading of the thesis:\n\n1. `wrist-on`") && report.contains("Every cell: `wrist-on` (thesis)."), "{report}");
+    assert!(!report.contains("free-timing") && !dir.join("free-timing").exists(), "{report}");
     let (code, swing, err) = gsim(&["swing", "--scenario", &file, "--json"]);
     assert_eq!(code, 0, "{err}");
     let swing = json(&swing);
@@ -336,9 +357,24 @@ fn reproduce_reports_the_swings_of_the_scenario_it_is_given() {
     let table = std::fs::read_to_string(dir.join("table_3_1_2_1.csv")).unwrap();
     assert_eq!(csv_value(&table, "clubhead_speed,medium,regular"), speed);
     assert_eq!(csv_value(&table, "toe_down_cm,medium,regular"), swing["toe_down_cm"].as_f64().unwrap());
-    // The timing penalty is scored and reported like the others.
+    // The timing penalties are scored and reported like the others: the
+    // wrist stops after the arm rotation starts (by 0.2227 s), and after impact.
     let parts = swing["penalties"].as_object().unwrap();
-    assert_eq!(parts["wrist_off_at_impact"], 0.0, "{parts:?}");
+    let wrist_late = 0.2255 + 0.177 - 0.1798;
+    assert!((parts["wrist_off_before_arm_rotation"].as_f64().unwrap() - 1000.0 * wrist_late).abs() < 1e-9, "{parts:?}");
+    let impact = swing["impact_time"].as_f64().unwrap();
+    assert!((parts["wrist_off_at_impact"].as_f64().unwrap() - 1000.0 * (0.2255 + 0.177 - impact)).abs() < 1e-9, "{parts:?}");
+    assert_eq!(parts["shoulder_before_wrist"], 0.0, "{parts:?}");
+    // Two readings side by side, in the order given; one name twice is refused.
+    let dir = scratch_dir("reproduce-two");
+    let (code, _, err) = gsim(&["reproduce", "--quick", "--scenario", &file, "--scenario", "golfer6.free-timing.swing.json", "--out", &dir.display().to_string()]);
+    assert_eq!(code, 0, "{err}");
+    let report = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
+    assert!(report.contains("Every cell: `wrist-on` / `free-timing` (thesis)."), "{report}");
+    assert!(dir.join("free-timing/REPORT.md").is_file());
+    let (code, _, err) = gsim(&["reproduce", "--quick", "--scenario", &file, "--scenario", &file, "--out", &dir.display().to_string()]);
+    assert_eq!(code, 1);
+    assert!(err.contains("two scenarios are the reading `wrist-on`"), "{err}");
 }
 
 #[test]
@@ -347,7 +383,8 @@ fn reproduce_optimises_every_swing_without_quick() {
     let dir = scratch_dir("reproduce-optimised");
     let (code, _, err) = gsim(&["reproduce", "--budget", "48", "--seed", "5", "--out", &dir.display().to_string()]);
     assert_eq!(code, 0, "{err}");
-    assert_eq!(err.lines().filter(|l| l.starts_with("optimising golfer")).count(), 12, "{err}");
+    // Both readings' twelve swings.
+    assert_eq!(err.lines().filter(|l| l.starts_with("optimising golfer")).count(), 24, "{err}");
     let report = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
     assert!(report.contains("`gsim reproduce --method cmaes --seed 5 --budget 48`"), "{report}");
     let controls = json(&std::fs::read_to_string(dir.join("controls.json")).unwrap());
@@ -359,4 +396,18 @@ fn reproduce_optimises_every_swing_without_quick() {
         assert_eq!(c["TORSO.onset"], 0.0, "{pairing}");
         assert_ne!(c, &shipped["controls"][pairing], "{pairing}");
     }
+}
+
+#[test]
+fn calibrate_prints_the_strengths_of_the_scenario_s_own_parameter_sets() {
+    // The free-timing reading's golfers are its own parameter sets of
+    // golfer6; a tolerance no search can miss makes one search per golfer
+    // enough, so the lines printed are those sets at their shipped values.
+    let file = scratch("wide.swing.json", r#"{"extends": "golfer6.free-timing.swing.json", "calibration": {"tolerance": 100.0}}"#);
+    let (code, out, err) = gsim(&["calibrate", "--scenario", &file, "--budget", "24"]);
+    assert_eq!(code, 0, "{err}");
+    for line in ["parameters golfer.fast.free_timing: STRENGTH = 1.46658", "parameters golfer.medium.free_timing: STRENGTH = 1.11034", "parameters golfer.slow.free_timing: STRENGTH = 0.831579"] {
+        assert!(out.contains(line), "{out}");
+    }
+    assert_eq!(err.lines().filter(|l| l.contains("STRENGTH = ") && l.contains("gives")).count(), 3, "{err}");
 }

@@ -108,6 +108,21 @@ impl<'a> Objective<'a> {
         self.drive.windows(controls)
     }
 
+    /// Each timing penalty's name and the value of its combination `Σ cᵢ tᵢ`
+    /// (s) for a control vector and the swing's impact time (`None`: no
+    /// impact, and a combination with `impact` has no value).
+    pub fn timing_values(&self, controls: &[f64], impact: Option<f64>) -> Result<Vec<(&Penalty, Option<f64>)>, DriveError> {
+        let windows = self.drive.windows(controls)?;
+        Ok(self
+            .penalties
+            .iter()
+            .filter_map(|(p, r)| match r {
+                Resolved::Timing(terms) => Some((p, timing_value(terms, controls, &windows, impact))),
+                _ => None,
+            })
+            .collect())
+    }
+
     /// Simulates and scores one control vector.
     pub fn evaluate(&self, controls: &[f64], options: &DriveOptions) -> Result<Evaluation, DriveError> {
         let result = self.drive.run(controls, options)?;
@@ -120,20 +135,10 @@ impl<'a> Objective<'a> {
             .map(|(p, r)| match r {
                 Resolved::Impact(k) => result.stop.as_ref().map_or(0.0, |i| p.weight * band(p, i.kinematic[*k], i.kinematic[*k])),
                 Resolved::Range(k) => p.weight * band(p, result.ranges[*k].0, result.ranges[*k].1),
-                Resolved::Timing(terms) => {
-                    let mut v = 0.0;
-                    for (t, k) in terms {
-                        v += k * match *t {
-                            Time::Control(i) => controls[i],
-                            Time::Stop(a) => windows[a].stop,
-                            Time::Impact => match &result.stop {
-                                Some(i) => i.t,
-                                None => return 0.0,
-                            },
-                        };
-                    }
-                    p.weight * band(p, v, v)
-                }
+                Resolved::Timing(terms) => match timing_value(terms, controls, &windows, result.stop.as_ref().map(|i| i.t)) {
+                    Some(v) => p.weight * band(p, v, v),
+                    None => 0.0,
+                },
                 Resolved::NoImpact => {
                     if result.stop.is_none() {
                         p.weight
@@ -146,4 +151,18 @@ impl<'a> Objective<'a> {
         let penalty: f64 = parts.iter().sum();
         Ok(Evaluation { speed, penalty, objective: speed - penalty, parts, result })
     }
+}
+
+/// A timing combination's value; `None` when it names the impact and
+/// there was none.
+fn timing_value(terms: &[(Time, f64)], controls: &[f64], windows: &[Window], impact: Option<f64>) -> Option<f64> {
+    let mut v = 0.0;
+    for (t, k) in terms {
+        v += k * match *t {
+            Time::Control(i) => controls[i],
+            Time::Stop(a) => windows[a].stop,
+            Time::Impact => impact?,
+        };
+    }
+    Some(v)
 }

@@ -19,7 +19,10 @@
 //! `quick` uses the shipped controls (seconds); without it every swing is
 //! optimised afresh with [`search`]'s policy and seed (minutes).
 
+mod compare;
+
 use crate::metrics::SwingMetrics;
+use compare::{conclusions, side_by_side};
 use crate::replay::{ClubReplay, GripLoads, ReplayRow};
 use crate::report::write_line_plot;
 use crate::search::{SearchConfig, search};
@@ -97,6 +100,21 @@ const BALL_DISTANCE: &str = "BALLDIST";
 /// Closer than this, the clubhead reaches the ball's centre (m).
 const REACHED: f64 = 1e-3;
 
+/// The bundled scenarios that are readings of the thesis, the reference
+/// first: what `gsim reproduce` compares by default.
+pub const THESIS_READINGS: [&str; 2] = ["golfer6.swing.json", "golfer6.free-timing.swing.json"];
+
+/// The studies of [`THESIS_READINGS`].
+pub fn thesis_readings(load: &gsim_load::LoadOptions) -> Result<Vec<Study>, StudyError> {
+    THESIS_READINGS
+        .iter()
+        .map(|name| {
+            let bundled = models::find_scenario(name).ok_or_else(|| err(format!("`{name}` is not bundled")))?;
+            Study::bundled(bundled, load)
+        })
+        .collect()
+}
+
 /// What `reproduce` is asked to do.
 #[derive(Clone, Debug, Default)]
 pub struct ReproduceConfig {
@@ -147,31 +165,119 @@ impl Swings {
     fn get(&self, golfer: &str, club: &str) -> &Pairing {
         self.0.iter().find(|p| p.setup.golfer == golfer && p.setup.club == club).expect("every pairing is simulated")
     }
+
+    /// The golfer's fastest flexible club's swing (Table 3.2.1.1).
+    fn fastest_flexible(&self, golfer: &str) -> &Pairing {
+        CLUBS.iter().map(|c| self.get(golfer, c)).max_by(|a, b| a.metric("clubhead_speed").total_cmp(&b.metric("clubhead_speed"))).expect("three clubs")
+    }
 }
 
 fn err(e: impl std::fmt::Display) -> StudyError {
     StudyError::Experiment(e.to_string())
 }
 
-/// Runs the experiments on the study's swings and writes `REPORT.md`, the
-/// CSV files and plots into `config.out`; `log` hears what is being
-/// optimised. Experiments whose quantities the model lacks are reported as
-/// not applicable, so any model that keeps the reference model's names
-/// (golfer6 plus a trail arm, say) gets the experiments that apply. Returns
-/// the report's path.
-pub fn reproduce(study: &Study, config: &ReproduceConfig, log: &mut dyn FnMut(&str)) -> Result<PathBuf, StudyError> {
+/// Runs the experiments for every reading (a study each, the first the one
+/// reported in full) and writes `REPORT.md` into `config.out`: the readings
+/// side by side, the §4.7 conclusions judged for each, then the first
+/// reading's experiments; its CSV files and plots are written beside the
+/// report, every other reading's into a folder named after it (with a
+/// `REPORT.md` of its own). `log` hears what is being optimised.
+/// Experiments whose quantities a model lacks are reported as not
+/// applicable, so any model that keeps the reference model's names (golfer6
+/// plus a trail arm, say) gets the experiments that apply. Returns the
+/// report's path.
+pub fn reproduce(studies: &[Study], config: &ReproduceConfig, log: &mut dyn FnMut(&str)) -> Result<PathBuf, StudyError> {
     let out = config.out.as_path();
+    if studies.is_empty() {
+        return Err(err("`reproduce` needs at least one scenario"));
+    }
+    let names: Vec<String> = studies.iter().map(Study::reading_name).collect();
+    if let Some(dup) = names.iter().enumerate().find_map(|(i, n)| names[..i].contains(n).then_some(n)) {
+        return Err(err(format!("two scenarios are the reading `{dup}`: give each its own `reading.name`")));
+    }
+    // Every scenario is checked before the first minutes of optimisation.
+    for study in studies {
+        check_golfers_and_clubs(study)?;
+    }
     std::fs::create_dir_all(out).map_err(|e| StudyError::io("create", out, e))?;
+    let mut readings = Vec::new();
+    for (i, study) in studies.iter().enumerate() {
+        let dir = if i == 0 { out.to_path_buf() } else { out.join(&names[i]) };
+        std::fs::create_dir_all(&dir).map_err(|e| StudyError::io("create", &dir, e))?;
+        if studies.len() > 1 {
+            log(&format!("reading `{}` ({})", names[i], study.label()));
+        }
+        readings.push(reading(study, &names[i], config, &dir, log)?);
+    }
+    for r in &readings[1..] {
+        let text = format!("# The thesis's chapter 3, reproduced: the reading `{}`\n\n{}{}", r.name, r.preamble, r.sections);
+        write(&out.join(&r.name), "REPORT.md", &text)?;
+    }
+    let mut report = String::new();
+    writeln!(report, "# The thesis's chapter 3, reproduced\n").unwrap();
+    let how = if config.quick {
+        "the shipped controls of each scenario (`gsim reproduce --quick`)".to_string()
+    } else {
+        let budget = config.search.budget.map_or_else(String::new, |b| format!(" --budget {b}"));
+        format!(
+            "controls optimised here for every golfer and club (`gsim reproduce --method {} --seed {}{budget}`)",
+            config.search.method.name(),
+            config.search.seed
+        )
+    };
+    writeln!(report, "Swings: {how}. Every number is ours, with the thesis's in brackets.\n").unwrap();
+    writeln!(report, "{}", if readings.len() > 1 { "The readings of the thesis compared:\n" } else { "The reading of the thesis:\n" }).unwrap();
+    for (i, r) in readings.iter().enumerate() {
+        let whole = if i == 0 { "reported in full below".to_string() } else { format!("in full in `{}/REPORT.md`", r.name) };
+        writeln!(report, "{}. `{}` (`{}`; {whole}): {}", i + 1, r.name, r.label, if r.summary.is_empty() { "no summary given" } else { &r.summary }).unwrap();
+    }
+    writeln!(report).unwrap();
+    side_by_side(&mut report, &readings);
+    conclusions(&mut report, &readings);
+    writeln!(report, "# The reading `{}` in full\n\n{}{}", readings[0].name, readings[0].preamble, readings[0].sections).unwrap();
+    write(out, "REPORT.md", &report)?;
+    Ok(out.join("REPORT.md"))
+}
+
+/// The experiments need the thesis's golfers and flexible clubs.
+fn check_golfers_and_clubs(study: &Study) -> Result<(), StudyError> {
     let scenario = study.scenario();
     for (what, names, have) in [("golfers", &GOLFERS, scenario.golfers.keys().cloned().collect::<Vec<_>>()), ("clubs", &CLUBS, scenario.clubs.keys().cloned().collect())] {
         if let Some(missing) = names.iter().find(|n| !have.iter().any(|h| h == *n)) {
             return Err(err(format!(
-                "the chapter-3 experiments need the reference scenario's {what} {} (the scenario has {}; `{missing}` is missing)",
+                "{}: the chapter-3 experiments need the reference scenario's {what} {} (the scenario has {}; `{missing}` is missing)",
+                study.label(),
                 names.join(", "),
                 have.join(", ")
             )));
         }
     }
+    Ok(())
+}
+
+/// One reading's swings, experiments and report sections.
+struct ReadingResults {
+    /// Its name (and folder).
+    name: String,
+    /// The scenario as reports name it.
+    label: String,
+    /// What the reading assumes.
+    summary: String,
+    /// The model, the fixed controls: what precedes the sections.
+    preamble: String,
+    /// Its experiments, as report sections.
+    sections: String,
+    swings: Swings,
+    sweep: Option<Vec<SweepResult>>,
+    com: Option<ComResult>,
+    radial: Option<RadialResult>,
+}
+
+/// Optimises (or takes the shipped controls of) every golfer with every
+/// club of one scenario, runs the experiments, and writes their CSV files
+/// and plots into `dir`.
+fn reading(study: &Study, name: &str, config: &ReproduceConfig, dir: &Path, log: &mut dyn FnMut(&str)) -> Result<ReadingResults, StudyError> {
+    let scenario = study.scenario();
     let with_rigid = scenario.clubs.contains_key(RIGID);
     let mut pairings = Vec::new();
     for golfer in GOLFERS {
@@ -198,53 +304,55 @@ pub fn reproduce(study: &Study, config: &ReproduceConfig, log: &mut dyn FnMut(&s
             .collect(),
     );
 
-    let mut report = String::new();
-    writeln!(report, "# The thesis's chapter 3, reproduced\n").unwrap();
-    let scenario_file = study.label();
-    let how = if config.quick {
-        format!("the shipped controls of `{scenario_file}` (`gsim reproduce --quick`)")
-    } else {
-        let budget = config.search.budget.map_or_else(String::new, |b| format!(" --budget {b}"));
-        format!(
-            "controls optimised here for every golfer and club (`gsim reproduce --method {} --seed {}{budget}`)",
-            config.search.method.name(),
-            config.search.seed
-        )
-    };
+    let mut preamble = String::new();
     let model = swings.0[0].setup.info().name.clone();
-    writeln!(
-        report,
-        "Model `{model}` ({}), scenario `{scenario_file}`; {how}. Every number is ours, with the thesis's in brackets. \
-        Each section has its CSV beside this file.\n",
-        swings.0[0].setup.model.backend.name()
-    )
-    .unwrap();
+    writeln!(preamble, "Model `{model}` ({}), scenario `{}`. Each section has its CSV beside this report.\n", swings.0[0].setup.model.backend.name(), study.label()).unwrap();
     let fixed: Vec<String> = scenario.fixed.iter().map(|(k, v)| format!("{k} = {v} s")).collect();
     if !fixed.is_empty() {
-        writeln!(report, "Fixed controls (§3.1.1): {}; the others are searched.\n", fixed.join(", ")).unwrap();
+        writeln!(preamble, "Fixed controls (§3.1.1): {}; the others are searched.\n", fixed.join(", ")).unwrap();
+    }
+    let timing_terms: Vec<String> = scenario
+        .penalties
+        .iter()
+        .filter(|p| matches!(p.kind, crate::scenario::PenaltyKind::Timing { .. }))
+        .map(|p| format!("`{}`", p.name))
+        .collect();
+    if !timing_terms.is_empty() {
+        writeln!(preamble, "Timing penalties (the order of the controls): {}.\n", timing_terms.join(", ")).unwrap();
     }
 
-    table_3_1_2_1(&mut report, out, &swings)?;
+    let mut report = String::new();
+    table_3_1_2_1(&mut report, dir, &swings)?;
     if with_rigid {
-        table_3_2_1_1(&mut report, out, &swings)?;
+        table_3_2_1_1(&mut report, dir, &swings)?;
     } else {
         not_applicable(&mut report, "Table 3.2.1.1: rigid club against the fastest flexible club", &format!("the scenario has no `{RIGID}` club"));
     }
-    stiffness_sweep(&mut report, out, &swings)?;
-    com_position(&mut report, out, swings.get(MEDIUM, REGULAR))?;
+    timing_constraints(&mut report, dir, &swings)?;
+    let sweep = stiffness_sweep(&mut report, dir, &swings)?;
+    let com = com_position(&mut report, dir, swings.get(MEDIUM, REGULAR))?;
     timing(&mut report, swings.get(MEDIUM, REGULAR));
-    radial_force(&mut report, out, study, swings.get(MEDIUM, REGULAR))?;
-    ball_reach(&mut report, out, &swings)?;
+    let radial = radial_force(&mut report, dir, study, swings.get(MEDIUM, REGULAR))?;
+    ball_reach(&mut report, dir, &swings)?;
     writeln!(report, "## Not reproduced\n").unwrap();
-    writeln!(report, "- §3.3's live golfers (high-speed video).").unwrap();
+    writeln!(report, "- §3.3's live golfers (high-speed video).\n").unwrap();
 
     let mut all = Map::new();
     for p in &swings.0 {
         all.insert(format!("{}/{}", p.setup.golfer, p.setup.club), p.setup.controls_json(&p.controls));
     }
-    write(out, "controls.json", &(serde_json::to_string_pretty(&Value::Object(all)).expect("serializes") + "\n"))?;
-    write(out, "REPORT.md", &report)?;
-    Ok(out.join("REPORT.md"))
+    write(dir, "controls.json", &(serde_json::to_string_pretty(&Value::Object(all)).expect("serializes") + "\n"))?;
+    Ok(ReadingResults {
+        name: name.to_string(),
+        label: study.label(),
+        summary: scenario.reading.as_ref().map_or_else(String::new, |r| r.summary.clone()),
+        preamble,
+        sections: report,
+        swings,
+        sweep,
+        com,
+        radial,
+    })
 }
 
 /// A section whose experiment the model cannot run.
@@ -301,6 +409,60 @@ fn table_3_1_2_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(),
     write(out, "table_3_1_2_1.csv", &csv)
 }
 
+/// A timing combination this close to its bound (s) is active: the
+/// optimum presses on the constraint.
+const ACTIVE: f64 = 1e-4;
+
+/// The scenario's timing penalties at every swing: each combination's
+/// value (s) against its bound, and whether the optimum sits on it.
+fn timing_constraints(report: &mut String, out: &Path, swings: &Swings) -> Result<(), StudyError> {
+    let objective = swings.0[0].setup.objective()?;
+    let names: Vec<(String, f64, f64)> = objective.timing_values(&swings.0[0].controls, None).map_err(err)?.iter().map(|(p, _)| (p.name.clone(), p.low, p.high)).collect();
+    if names.is_empty() {
+        return Ok(());
+    }
+    writeln!(report, "## Timing constraints at the optimum (§3.1.1)
+").unwrap();
+    writeln!(
+        report,
+        "Each timing penalty's combination of control times (s) in every swing, and its allowed band; **active**: within {} ms of a bound.
+",
+        ACTIVE * 1e3
+    )
+    .unwrap();
+    let bands: Vec<String> = names.iter().map(|(n, lo, hi)| format!("`{n}` ({})", band(*lo, *hi))).collect();
+    writeln!(report, "| golfer/club | {} |", bands.join(" | ")).unwrap();
+    writeln!(report, "| --- |{}", " --- |".repeat(names.len())).unwrap();
+    let mut csv = String::from("golfer,club,penalty,value_s,low_s,high_s,active\n");
+    for p in &swings.0 {
+        let impact = p.sim.as_ref().ok().and_then(|s| s.eval.result.stop.as_ref()).map(|i| i.t);
+        let objective = p.setup.objective()?;
+        let values = objective.timing_values(&p.controls, impact).map_err(err)?;
+        let cells: Vec<String> = values
+            .iter()
+            .map(|(pen, v)| {
+                let active = v.is_some_and(|v| (v - pen.low).abs() <= ACTIVE || (v - pen.high).abs() <= ACTIVE);
+                let value = v.unwrap_or(f64::NAN);
+                writeln!(csv, "{},{},{},{value},{},{},{active}", p.setup.golfer, p.setup.club, pen.name, pen.low, pen.high).unwrap();
+                format!("{}{}", cell(value, 4), if active { " **active**" } else { "" })
+            })
+            .collect();
+        writeln!(report, "| {}/{} | {} |", p.setup.golfer, p.setup.club, cells.join(" | ")).unwrap();
+    }
+    writeln!(report, "\nCSV: `timing_constraints.csv`.\n").unwrap();
+    write(out, "timing_constraints.csv", &csv)
+}
+
+/// An allowed band `[low, high]` in words.
+fn band(low: f64, high: f64) -> String {
+    match (low.is_finite(), high.is_finite()) {
+        (true, true) => format!("{low} to {high}"),
+        (false, true) => format!("≤ {high}"),
+        (true, false) => format!("≥ {low}"),
+        (false, false) => "any".to_string(),
+    }
+}
+
 /// Largest minus smallest; NaN when any value is (a swing that failed).
 fn spread(v: &[f64]) -> f64 {
     if v.iter().any(|x| x.is_nan()) {
@@ -316,7 +478,7 @@ fn table_3_2_1_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(),
     let mut csv = String::from("golfer,rigid,fastest_club,fastest,difference,kick_velocity,thesis_rigid,thesis_club,thesis_fastest\n");
     for (g, (t_rigid, t_club, t_best)) in GOLFERS.iter().zip(TABLE_3_2_1_1) {
         let rigid = swings.get(g, RIGID).metric("clubhead_speed");
-        let best = CLUBS.iter().map(|c| swings.get(g, c)).max_by(|a, b| a.metric("clubhead_speed").total_cmp(&b.metric("clubhead_speed"))).expect("three clubs");
+        let best = swings.fastest_flexible(g);
         let (club, speed, kick) = (&best.setup.club, best.metric("clubhead_speed"), best.metric("kick_velocity"));
         writeln!(
             report,
@@ -333,13 +495,14 @@ fn table_3_2_1_1(report: &mut String, out: &Path, swings: &Swings) -> Result<(),
 
 /// §3.1.3: each golfer's Club-Regular controls with every stiffness constant
 /// of Club-Regular's parameter set scaled together.
-fn stiffness_sweep(report: &mut String, out: &Path, swings: &Swings) -> Result<(), StudyError> {
+fn stiffness_sweep(report: &mut String, out: &Path, swings: &Swings) -> Result<Option<Vec<SweepResult>>, StudyError> {
     let title = "§3.1.3: one swing, shaft stiffness from 50 to 150 % of Club-Regular's";
     let s = &swings.get(MEDIUM, REGULAR).setup;
     if s.scenario.club_parameter_set(s.info(), REGULAR)?.values.is_empty() {
         not_applicable(report, title, &format!("club `{REGULAR}`'s parameter set sets no constant to scale"));
-        return Ok(());
+        return Ok(None);
     }
+    let mut results = Vec::new();
     writeln!(report, "## §3.1.3: one swing, shaft stiffness from 50 to 150 % of Club-Regular's\n").unwrap();
     writeln!(report, "Each golfer's Club-Regular swing replayed with every stiffness scaled (Figs 3.1.3.1–3).\n").unwrap();
     writeln!(report, "| golfer | speed at 50 % (m/s) | at 100 % | at 150 % | stiffness of the best objective (%) |").unwrap();
@@ -373,8 +536,11 @@ fn stiffness_sweep(report: &mut String, out: &Path, swings: &Swings) -> Result<(
             objective.push((x, o));
             writeln!(csv, "{g},{pct},{v},{o}").unwrap();
         }
-        let at = |pct: f64| speed.iter().find(|p| p.0 == pct).map_or("—".to_string(), |p| format!("{:.2}", p.1));
-        let best = objective.iter().max_by(|a, b| a.1.total_cmp(&b.1)).map_or("—".to_string(), |p| format!("{}", p.0));
+        let at_value = |pct: f64| speed.iter().find(|p| p.0 == pct).map_or(f64::NAN, |p| p.1);
+        let best_pct = objective.iter().max_by(|a, b| a.1.total_cmp(&b.1)).map_or(f64::NAN, |p| p.0);
+        results.push(SweepResult { speed: [at_value(50.0), at_value(100.0), at_value(150.0)], best_percent: best_pct });
+        let at = |pct: f64| cell(at_value(pct), 2);
+        let best = cell(best_pct, 0);
         let (t50, t100) = if g == MEDIUM { (format!(" ({:.2})", THESIS_SWEEP_MEDIUM.0), format!(" ({:.2})", THESIS_SWEEP_MEDIUM.1)) } else { (String::new(), String::new()) };
         writeln!(report, "| {g} | {}{t50} | {}{t100} | {} | {best} (100) |", at(50.0), at(100.0), at(150.0)).unwrap();
         write_line_plot(
@@ -388,28 +554,38 @@ fn stiffness_sweep(report: &mut String, out: &Path, swings: &Swings) -> Result<(
         .map_err(err)?;
     }
     writeln!(report, "\nCSV: `stiffness_sweep.csv`; plots `stiffness_sweep_GOLFER.png` (and `.svg`).\n").unwrap();
-    write(out, "stiffness_sweep.csv", &csv)
+    write(out, "stiffness_sweep.csv", &csv)?;
+    Ok(Some(results))
+}
+
+/// One golfer's §3.1.3 sweep: clubhead speed at 50, 100 and 150 % of
+/// Club-Regular's stiffness (NaN where the swing failed), and the stiffness
+/// of the best objective (%).
+struct SweepResult {
+    speed: [f64; 3],
+    best_percent: f64,
 }
 
 /// §3.2.2: Golfer-Medium's Club-Regular swing with the last club segment's
 /// centre of mass normal, in line with the shaft and reversed, one axis at a time.
-fn com_position(report: &mut String, out: &Path, p: &Pairing) -> Result<(), StudyError> {
+fn com_position(report: &mut String, out: &Path, p: &Pairing) -> Result<Option<ComResult>, StudyError> {
     let info = p.setup.info();
     let metrics = &p.setup.scenario.metrics;
     let mut missing: Vec<String> = [COM_TOE.0, COM_LEAD.0].into_iter().filter(|c| info.constant(c).is_none()).map(|c| format!("constant `{c}`")).collect();
     let (Some(droop), Some(lead)) = (metrics.droop.as_deref(), metrics.lead.as_deref()) else {
         not_applicable(report, "§3.2.2: the clubhead's centre of mass moved", "the scenario's metrics name no lead or toe output");
-        return Ok(());
+        return Ok(None);
     };
     missing.extend([droop, lead].into_iter().filter(|o| info.output(o).is_none()).map(|o| format!("output `{o}`")));
     if !missing.is_empty() {
         not_applicable(report, "§3.2.2: the clubhead's centre of mass moved", &format!("the model has no {}", missing.join(", ")));
-        return Ok(());
+        return Ok(None);
     }
     writeln!(report, "## §3.2.2: the clubhead's centre of mass moved (Golfer-{MEDIUM}, Club-{REGULAR})\n").unwrap();
     writeln!(report, "| offset moved | deflection at impact (cm) | normal | in-line | reversed |").unwrap();
     writeln!(report, "| --- | --- | --- | --- | --- |").unwrap();
     let mut csv = String::from("constant,condition,value_m,lead_cm,toe_down_cm,thesis_cm\n");
+    let mut result = ComResult { toe: [f64::NAN; 3], lead: [f64::NAN; 3] };
     for ((constant, thesis), (key, label, output)) in [COM_TOE, COM_LEAD].into_iter().zip([
         ("toe_down_cm", "toe-up (+) / toe-down (-)", droop),
         ("lead_cm", "lead (+) / lag (-)", lead),
@@ -418,11 +594,16 @@ fn com_position(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Stud
         let o = info.output(output).ok_or_else(|| err(format!("model `{}` has no output `{output}`", info.name)))?;
         let mut cells = Vec::new();
         let mut series = Vec::new();
-        for ((condition, factor), t) in COM_CONDITIONS.into_iter().zip(thesis) {
+        for (i, ((condition, factor), t)) in COM_CONDITIONS.into_iter().zip(thesis).enumerate() {
             let mut s = p.setup.clone();
             s.constants[k] *= factor;
             let sim = s.simulate(&p.controls, Method::DEFAULT)?;
             let ours = metric(&sim.metrics, key);
+            if constant == COM_TOE.0 {
+                result.toe[i] = ours;
+            } else {
+                result.lead[i] = ours;
+            }
             cells.push(format!("{} ({t:.2})", cell(ours, 2)));
             let (l, d) = (metric(&sim.metrics, "lead_cm"), metric(&sim.metrics, "toe_down_cm"));
             writeln!(csv, "{constant},{condition},{},{l},{d},{t}", s.constants[k]).unwrap();
@@ -432,7 +613,15 @@ fn com_position(report: &mut String, out: &Path, p: &Pairing) -> Result<(), Stud
         write_line_plot(out, &format!("com_{constant}"), &format!("Centre of mass moved by {constant}: {output}"), "t (s)", "cm", series).map_err(err)?;
     }
     writeln!(report, "\nCSV: `com_position.csv`; plots `com_L13.png`, `com_L14.png` (and `.svg`).\n").unwrap();
-    write(out, "com_position.csv", &csv)
+    write(out, "com_position.csv", &csv)?;
+    Ok(Some(result))
+}
+
+/// §3.2.2's deflections at impact (cm), normal, in-line, reversed: toe-up
+/// (+) / toe-down (-) with the toe offset moved, lead with the lead offset moved.
+struct ComResult {
+    toe: [f64; 3],
+    lead: [f64; 3],
 }
 
 /// §3.1.1, §3.2.3, §3.3.1.3 for Golfer-Medium with Club-Regular.
@@ -469,12 +658,12 @@ fn timing(report: &mut String, p: &Pairing) {
 /// §3.2.3 (Figs 3.2.3.1–2): the club alone, driven by the grip loads of
 /// Golfer-Medium's Club-Regular swing — all of them, all but the radial
 /// force, the radial force alone — as the scenario's club replay says.
-fn radial_force(report: &mut String, out: &Path, study: &Study, p: &Pairing) -> Result<(), StudyError> {
+fn radial_force(report: &mut String, out: &Path, study: &Study, p: &Pairing) -> Result<Option<RadialResult>, StudyError> {
     writeln!(report, "## §3.2.3: the radial grip force removed and isolated (Golfer-{MEDIUM}, Club-{REGULAR})\n").unwrap();
     let scenario = &p.setup.scenario;
     let Some(spec) = &scenario.club_replay else {
         writeln!(report, "The scenario names no club model to replay the grip loads with (`club_replay`).\n").unwrap();
-        return Ok(());
+        return Ok(None);
     };
     let club_model = study.model(&spec.model)?;
     let club = &*club_model.system;
@@ -486,7 +675,7 @@ fn radial_force(report: &mut String, out: &Path, study: &Study, p: &Pairing) -> 
     let output = |name: &str| info.output(name).ok_or_else(|| err(format!("the club model `{}` has no output `{name}`", info.name)));
     let (Some(lead_name), Some(droop_name)) = (metrics.lead.as_deref(), metrics.droop.as_deref()) else {
         writeln!(report, "The scenario's metrics name no lead or toe output to measure the replay by.\n").unwrap();
-        return Ok(());
+        return Ok(None);
     };
     let (lead, toe, speed) = (output(lead_name)?, output(droop_name)?, output(&metrics.speed)?);
     writeln!(
@@ -523,9 +712,15 @@ fn radial_force(report: &mut String, out: &Path, study: &Study, p: &Pairing) -> 
     }
     let conditions = ["all (the swing again)", "radial force removed", "radial force alone"];
     let runs = std::iter::once(at_impact(GripLoads::Recorded, conditions[0])?).chain(radial_runs);
-    for ((rows, label), (thesis_lead, thesis_toe)) in runs.zip(conditions).zip(THESIS_GRIP_LOADS) {
+    let mut result = RadialResult { impact: [(f64::NAN, f64::NAN); 3], late: [(f64::NAN, f64::NAN); 3] };
+    for (i, ((rows, label), (thesis_lead, thesis_toe))) in runs.zip(conditions).zip(THESIS_GRIP_LOADS).enumerate() {
         let last = rows.last().expect("a replay records its start and end");
         let (l, t, v) = cells(last);
+        // Where the first 90 % of the downswing ends (§4.7's conclusion 2).
+        let late = rows.iter().find(|r| r.t >= LATE_FRACTION * last.t).unwrap_or(last);
+        let (ll, lt, _) = cells(late);
+        result.impact[i] = (l, t);
+        result.late[i] = (ll, lt);
         writeln!(report, "| {label} | {l:.2} ({thesis_lead:.2}) | {t:.2} ({thesis_toe:.2}) | {v:.2} |").unwrap();
         // The replay takes tens of thousands of steps; a sample every
         // REPLAY_SAMPLE seconds (and the impact) draws the same curves.
@@ -564,8 +759,20 @@ fn radial_force(report: &mut String, out: &Path, study: &Study, p: &Pairing) -> 
     write_line_plot(out, "radial_force_lead", "Lead (+) / lag (-) under the grip loads", "t (s)", "cm", leads).map_err(err)?;
     write_line_plot(out, "radial_force_toe", "Toe-up (+) / toe-down (-) under the grip loads", "t (s)", "cm", toes).map_err(err)?;
     write(out, "grip_loads.csv", &decomposition)?;
-    write(out, "radial_force.csv", &csv)
+    write(out, "radial_force.csv", &csv)?;
+    Ok(Some(result))
 }
+
+/// §3.2.3's club replays, all loads, radial force removed, radial force
+/// alone: (lead, toe) in cm at impact and at [`LATE_FRACTION`] of it.
+struct RadialResult {
+    impact: [(f64, f64); 3],
+    late: [(f64, f64); 3],
+}
+
+/// The end of "the first 90 % of the downswing" (§4.7, conclusion 2), as a
+/// fraction of the impact time.
+const LATE_FRACTION: f64 = 0.9;
 
 /// Where the ball can be reached: at the torso angle of each impact, the
 /// closest the clubhead comes to the ball over every arm and wrist angle with

@@ -156,6 +156,17 @@ pub struct Calibration {
     pub tolerance: f64,
 }
 
+/// What reading of the thesis a scenario is: its name in reports (and the
+/// folder of its part of a `gsim reproduce` report) and what it assumes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Reading {
+    /// Short name, a file-name-safe word (`reference`, `free-timing`).
+    pub name: String,
+    /// What the reading assumes, in a sentence or two.
+    pub summary: String,
+}
+
 /// The whole scenario.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -163,6 +174,10 @@ pub struct Scenario {
     /// Model: a `.gmodel` path relative to the scenario file's folder, or a
     /// bundled model's name (`golfer6.gmodel`).
     pub model: String,
+    /// What reading of the thesis this scenario is (default: named after
+    /// its file, no summary). Not inherited through `extends`.
+    #[serde(default)]
+    pub reading: Option<Reading>,
     /// Where every swing starts: a STATE JSON file (its `q` and `u`; relative
     /// to the scenario), e.g. the output of `gsim assemble` for a model whose
     /// closed loops its initial values do not close. Default: the model's
@@ -430,6 +445,11 @@ impl Scenario {
         if !(self.t_max.is_finite() && self.t_max > 0.0) {
             problem(vec![k("t_max")], format!("`t_max` must be a time > 0 s, not {}", self.t_max));
         }
+        if let Some(r) = &self.reading {
+            if r.name.is_empty() || !r.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+                problem(vec![k("reading"), k("name")], format!("a reading's name names a folder: letters, digits, `-` and `_` only, not `{}`", r.name));
+            }
+        }
         let golfers: Vec<String> = self.golfers.keys().cloned().collect();
         let clubs: Vec<String> = self.clubs.keys().cloned().collect();
         for (what, name, names) in [("golfer", &self.default_golfer, golfers), ("club", &self.default_club, clubs)] {
@@ -659,7 +679,7 @@ impl Scenario {
     }
 
     /// A scenario from its JSON text, resolving `"extends"`: the scenario
-    /// named there (a file relative to `dir`, or the bundled
+    /// named there (a file relative to `dir`, or a bundled scenario such as
     /// `golfer6.swing.json`) with this one applied on top as a JSON merge
     /// patch (RFC 7386: objects merge key by key, `null` removes a key, any
     /// other value replaces). Returns the scenario and every text it came
@@ -672,6 +692,8 @@ impl Scenario {
             sim_runtime::files::json_from_str(text).map_err(|m| format(label, m))
         };
         let mut current = parse(text, label)?;
+        // A scenario is a reading of its own: it does not inherit its base's name.
+        let own_reading = current.get("reading").is_some();
         loop {
             let base = match current.as_object_mut().and_then(|o| o.remove("extends")) {
                 None => break,
@@ -685,12 +707,12 @@ impl Scenario {
             let (base_label, base_text) = if path.is_file() {
                 let t = read_scenario_text(&path)?;
                 (path.display().to_string(), t)
-            } else if base == "golfer6.swing.json" || base == "models/golfer6.swing.json" {
-                ("models/golfer6.swing.json".to_string(), models::GOLFER6_SWING.to_string())
+            } else if let Some(bundled) = models::find_scenario(&base) {
+                (format!("models/{}", bundled.file), bundled.text.to_string())
             } else {
                 return Err(format(
                     &sources.last().expect("one").label,
-                    format!("`extends`: `{base}` is neither a file ({}) nor the bundled golfer6.swing.json", path.display()),
+                    format!("`extends`: `{base}` is neither a file ({}) nor a bundled scenario ({})", path.display(), bundled_scenario_names()),
                 ));
             };
             patches.push(current);
@@ -700,9 +722,19 @@ impl Scenario {
         for patch in patches.into_iter().rev() {
             merge_patch(&mut current, patch);
         }
+        if !own_reading {
+            if let Some(o) = current.as_object_mut() {
+                o.remove("reading");
+            }
+        }
         let scenario = serde_json::from_value(current).map_err(|e| format(label, e.to_string()))?;
         Ok((scenario, sources))
     }
+}
+
+/// The bundled scenarios' file names, for messages.
+pub fn bundled_scenario_names() -> String {
+    models::SCENARIOS.iter().map(|s| s.file).collect::<Vec<_>>().join(", ")
 }
 
 /// The text of a scenario file (a bounded regular file).

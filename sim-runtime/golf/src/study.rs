@@ -121,8 +121,10 @@ pub struct Study {
     scenario: Arc<Scenario>,
     /// The scenario's JSON text and those it extends (to locate its problems).
     sources: Vec<ScenarioSource>,
-    /// The scenario file; `None` for the bundled reference scenario.
+    /// The scenario file; `None` for a bundled scenario.
     file: Option<PathBuf>,
+    /// How reports name the scenario (its path, `models/...` when bundled).
+    label: String,
     /// Where the scenario's relative paths start.
     dir: PathBuf,
     load: LoadOptions,
@@ -132,18 +134,32 @@ pub struct Study {
 impl Study {
     /// The reference scenario bundled with gsim (`models/golfer6.swing.json`).
     pub fn reference(load: &LoadOptions) -> Result<Study, StudyError> {
-        let scenario = Scenario::parse(models::GOLFER6_SWING, "models/golfer6.swing.json")?;
-        let sources = vec![ScenarioSource { label: "models/golfer6.swing.json".into(), text: models::GOLFER6_SWING.into() }];
-        Study::new(scenario, sources, None, PathBuf::from(models::MODELS_DIR), load)
+        Study::bundled(&models::SCENARIOS[0], load)
+    }
+
+    /// A scenario bundled with gsim (`models::SCENARIOS`); its models are the
+    /// bundled ones.
+    pub fn bundled(bundled: &models::BundledScenario, load: &LoadOptions) -> Result<Study, StudyError> {
+        let label = format!("models/{}", bundled.file);
+        let dir = PathBuf::from(models::MODELS_DIR);
+        let (scenario, sources) = Scenario::parse_extending(bundled.text, &label, &dir)?;
+        Study::new(scenario, sources, None, label, dir, load)
     }
 
     /// The scenario in `file`, checked against the models it names: every
-    /// problem is a located error.
+    /// problem is a located error. A path that is no file but a bundled
+    /// scenario's name (`golfer6.free-timing.swing.json`) opens that one.
     pub fn open(file: &Path, load: &LoadOptions) -> Result<Study, StudyError> {
+        if !file.exists() {
+            if let Some(bundled) = models::find_scenario(&file.to_string_lossy()) {
+                return Study::bundled(bundled, load);
+            }
+        }
         let text = crate::scenario::read_scenario_text(file)?;
         let dir = file.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf);
-        let (scenario, sources) = Scenario::parse_extending(&text, &file.display().to_string(), &dir)?;
-        Study::new(scenario, sources, Some(file.to_path_buf()), dir, load)
+        let label = file.display().to_string();
+        let (scenario, sources) = Scenario::parse_extending(&text, &label, &dir)?;
+        Study::new(scenario, sources, Some(file.to_path_buf()), label, dir, load)
     }
 
     /// The scenario in `file`, or the reference one.
@@ -154,8 +170,8 @@ impl Study {
         }
     }
 
-    fn new(scenario: Scenario, sources: Vec<ScenarioSource>, file: Option<PathBuf>, dir: PathBuf, load: &LoadOptions) -> Result<Study, StudyError> {
-        let study = Study { scenario: Arc::new(scenario), sources, file, dir, load: load.clone(), models: Mutex::new(BTreeMap::new()) };
+    fn new(scenario: Scenario, sources: Vec<ScenarioSource>, file: Option<PathBuf>, label: String, dir: PathBuf, load: &LoadOptions) -> Result<Study, StudyError> {
+        let study = Study { scenario: Arc::new(scenario), sources, file, label, dir, load: load.clone(), models: Mutex::new(BTreeMap::new()) };
         study.validate()?;
         Ok(study)
     }
@@ -190,10 +206,22 @@ impl Study {
 
     /// The scenario file as reports name it.
     pub fn label(&self) -> String {
-        self.file.as_ref().map_or_else(|| "models/golfer6.swing.json".to_string(), |f| f.display().to_string())
+        self.label.clone()
     }
 
-    /// The scenario file, `None` for the reference scenario.
+    /// The name of the scenario's reading of the thesis: its own, else its
+    /// file's name up to the first `.` (`golfer6` for `golfer6.swing.json`).
+    pub fn reading_name(&self) -> String {
+        match &self.scenario.reading {
+            Some(r) => r.name.clone(),
+            None => {
+                let file = self.label.rsplit('/').next().unwrap_or(&self.label);
+                file.split('.').next().filter(|s| !s.is_empty()).unwrap_or("scenario").to_string()
+            }
+        }
+    }
+
+    /// The scenario file, `None` for a bundled scenario.
     pub fn file(&self) -> Option<&Path> {
         self.file.as_deref()
     }
@@ -416,6 +444,41 @@ mod tests {
             (Value::Object(_), _) => Value::Object(serde_json::Map::new()),
             (_, _) => Value::Null,
         })
+    }
+
+    #[test]
+    fn bundled_scenarios_open_by_name_and_a_reading_is_not_inherited() {
+        let load = LoadOptions::default();
+        let free = Study::open(Path::new("golfer6.free-timing.swing.json"), &load).unwrap();
+        assert_eq!(free.label(), "models/golfer6.free-timing.swing.json");
+        assert!(free.file().is_none());
+        assert_eq!(free.reading_name(), "free-timing");
+        // It is the reference with its own golfers, penalties and swings.
+        let reference = Study::reference(&load).unwrap();
+        assert_eq!(reference.reading_name(), "reference");
+        let (f, r) = (free.scenario(), reference.scenario());
+        assert_eq!(f.golfers["medium"], "golfer.medium.free_timing");
+        assert_eq!((&f.metrics, &f.fixed, &f.clubs, f.t_max), (&r.metrics, &r.fixed, &r.clubs, r.t_max));
+        let names = |s: &Scenario| s.penalties.iter().map(|p| p.name.clone()).collect::<Vec<_>>();
+        let (fp, rp) = (names(f), names(r));
+        assert_eq!(rp.iter().filter(|n| !fp.contains(n)).collect::<Vec<_>>(), ["shoulder_before_wrist", "wrist_off_before_arm_rotation"]);
+        assert_ne!(f.controls, r.controls);
+        // A scenario extending a bundled one by name, without a reading of
+        // its own, is named after its file; a bad name is located.
+        let dir = std::env::temp_dir().join(format!("gsim-readings-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mine = dir.join("mine.swing.json");
+        std::fs::write(&mine, "{\"extends\": \"golfer6.free-timing.swing.json\", \"t_max\": 0.39}").unwrap();
+        let study = Study::open(&mine, &load).unwrap();
+        assert_eq!((study.reading_name().as_str(), study.scenario().reading.is_none()), ("mine", true));
+        assert_eq!(study.scenario().golfers["slow"], "golfer.slow.free_timing");
+        std::fs::write(&mine, "{\"extends\": \"golfer6.swing.json\",\n \"reading\": {\"name\": \"my reading\", \"summary\": \"\"}}").unwrap();
+        let e = Study::open(&mine, &load).err().expect("a space in the name").to_string();
+        assert!(e.contains("mine.swing.json:2:") && e.contains("letters, digits, `-` and `_` only, not `my reading`"), "{e}");
+        std::fs::write(&mine, "{\"extends\": \"golfer7.swing.json\"}").unwrap();
+        let e = Study::open(&mine, &load).err().expect("no such scenario").to_string();
+        assert!(e.contains("nor a bundled scenario (golfer6.swing.json, golfer6.free-timing.swing.json)"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
