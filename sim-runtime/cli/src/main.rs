@@ -242,9 +242,7 @@ impl BackendArg {
             BackendArg::Compiled => gsim_load::BackendChoice::Compiled,
         }
     }
-}
 
-impl BackendArg {
     fn load_options(self) -> gsim_load::LoadOptions {
         gsim_load::LoadOptions { backend: self.choice(), progress: true, ..gsim_load::LoadOptions::default() }
     }

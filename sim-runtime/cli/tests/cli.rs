@@ -204,8 +204,11 @@ fn optimize_from_given_controls_refines_them() {
     let (code, out, err) = gsim(&["optimize", "--golfer", "fast", "--budget", "200", "--start", &start, "--json"]);
     assert_eq!(code, 0, "{err}");
     let refined = json(&out)["objective"].as_f64().unwrap();
-    // A local search from an optimum stays near it.
-    assert!(refined > shipped - 0.5, "refined {refined} vs shipped {shipped}");
+    // A local search from an optimum never ends below it: 200 evaluations
+    // around the fast golfer's shipped swing find nothing better (their best
+    // is 0.7 lower), so the start itself is the result.
+    assert!(refined >= shipped, "refined {refined} vs shipped {shipped}");
+    assert_eq!(json(&out)["controls"], json(&std::fs::read_to_string(&start).unwrap())["controls"], "{out}");
     let (code, _, err) = gsim(&["optimize", "--method", "ga", "--start", &start]);
     assert_eq!(code, 1);
     assert!(err.contains("--start works with --method cmaes"), "{err}");

@@ -182,8 +182,13 @@ fn a_trail_arm_goes_from_an_empty_folder_to_an_optimised_swing() {
     let swing = json(&p.ok(&["swing", "--scenario", "trailarm.swing.json", "--json"]));
     assert!(swing["clubhead_speed"].as_f64().unwrap() > 10.0, "{swing}");
     assert!(swing["constraint_residual"].as_f64().unwrap() <= 1e-9, "{swing}");
+    // From t = 0 in golfer6's initial variant (EQNS5; EQNS6 once the
+    // shoulder, on with the torso, lets go at once) to EQNS1, every
+    // muscle's lock freed by the arm-rotation onset.
     let phases = swing["phases"].as_array().unwrap();
-    assert_eq!(phases[0][0], "EQNS5");
+    assert_eq!(phases[0][1], 0.0, "{phases:?}");
+    assert!(["EQNS5", "EQNS6"].contains(&phases[0][0].as_str().unwrap()), "{phases:?}");
+    assert_eq!(phases.last().unwrap()[0], "EQNS1", "{phases:?}");
 
     // 7. An optimisation over the new actuator's controls too.
     let opt = json(&p.ok(&["optimize", "--scenario", "trailarm.swing.json", "--budget", "20", "--json"]));

@@ -78,7 +78,8 @@ pub struct SearchConfig {
     pub interrupt: Option<Arc<AtomicBool>>,
 }
 
-/// The best controls found and what they score.
+/// The best controls found and what they score (with a start, the start's
+/// when the search found nothing better).
 #[derive(Clone, Debug)]
 pub struct Found {
     /// The whole control vector (fixed controls included).
@@ -158,10 +159,20 @@ pub fn search(setup: &Setup, config: &SearchConfig, progress: Option<&mut dyn Fn
         }));
     }
     let best = report.best.clone().ok_or_else(|| StudyError::Search(format!("every simulation of the search failed ({} of {})", report.failures, report.evaluations)))?;
-    let controls = space.expand(&best.x);
-    let e = objective
+    let mut controls = space.expand(&best.x);
+    let mut e = objective
         .evaluate(&controls, &DriveOptions::default())
         .map_err(|e| StudyError::Search(format!("the best controls no longer simulate: {e}")))?;
+    // A refinement never ends below where it started: the start competes
+    // with what the search found (re-evaluated, like the best, uncounted).
+    if let Some(x0) = &start {
+        let from = space.expand(x0);
+        if let Ok(e0) = objective.evaluate(&from, &DriveOptions::default()) {
+            if e0.objective > e.objective {
+                (controls, e) = (from, e0);
+            }
+        }
+    }
     Ok(Found { controls, objective: e.objective, speed: e.speed, evaluations: report.evaluations, seed, report })
 }
 

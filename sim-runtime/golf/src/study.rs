@@ -137,8 +137,8 @@ impl Study {
         Study::bundled(&models::SCENARIOS[0], load)
     }
 
-    /// A scenario bundled with gsim (`models::SCENARIOS`); its models are the
-    /// bundled ones.
+    /// A scenario bundled with gsim (`models::SCENARIOS`); its model paths
+    /// start where gsim's models were built from, as the reference's do.
     pub fn bundled(bundled: &models::BundledScenario, load: &LoadOptions) -> Result<Study, StudyError> {
         let label = format!("models/{}", bundled.file);
         let dir = PathBuf::from(models::MODELS_DIR);
