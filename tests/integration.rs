@@ -7,6 +7,7 @@ mod backends;
 mod closed_loops;
 mod docs;
 mod limits;
+mod metrics;
 mod physics;
 mod pipeline;
 mod replay;

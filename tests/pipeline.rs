@@ -4,17 +4,77 @@
 use gsim_tests::*;
 use codegen::Interpreter;
 
+/// Every bundled model checks and derives, and in every variant without
+/// locks its accelerations satisfy the power balance `d(KE + PE)/dt = P` at
+/// random states, `P` the power of the non-conservative loads — which a
+/// wrong mass matrix, a missing or extra applied load, or a wrong
+/// acceleration term breaks. (The balance is blind to workless terms; the
+/// oracle of codegen/tests/equations.rs and the top's tests in physics.rs
+/// see those.) Models with configuration constraints are excluded: a random
+/// state violates them; tests/closed_loops.rs checks those on assembled
+/// states.
 #[test]
-fn every_bundled_model_checks_and_derives() {
+fn every_bundled_model_derives_equations_that_balance_power() {
+    let mut balanced = Vec::new();
     for path in model_files() {
-        let m = compile_text(&path, None);
-        let interp = Interpreter::new(&m).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let base = compile_text(&path, None);
+        let interp = Interpreter::new(&base).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let mut r = rng(1);
         for v in 0..interp.variant_names.len() {
             let x = random_inputs(&interp, &mut r);
             let e = eval(&interp, v, &x);
             assert!(e.udot.iter().all(|x| x.is_finite()), "{}: {} not finite", path.display(), interp.variant_names[v]);
         }
+        if !base.constraints.is_empty() {
+            continue;
+        }
+        // The same model with its energy and power as outputs.
+        let text = std::fs::read_to_string(&path).unwrap() + "\noutput ZZKE = ke(), ZZPE = pe(), ZZPOWER = power()\n";
+        let m = compile_text(&path, Some(&text));
+        let interp = Interpreter::new(&m).unwrap();
+        let at = |name: &str| interp.layout.outputs.iter().position(|o| o == name).unwrap();
+        let (ke, pe, power) = (at("ZZKE"), at("ZZPE"), at("ZZPOWER"));
+        let (nq, nu) = (interp.layout.coordinates.len(), interp.layout.speeds.len());
+        for (vi, v) in m.variants.iter().enumerate() {
+            if !v.locks.is_empty() {
+                continue;
+            }
+            for _ in 0..10 {
+                // Smaller states than random_inputs', for a finite difference
+                // that the stiff shaft does not swamp.
+                let mut x = random_inputs(&interp, &mut r);
+                for xi in &mut x[1..1 + nq + nu] {
+                    *xi *= 0.1;
+                }
+                let e = eval(&interp, vi, &x);
+                let energy = |h: f64| {
+                    let mut y = x.clone();
+                    y[0] += h;
+                    for (k, d) in e.qdot.iter().chain(&e.udot).enumerate() {
+                        y[1 + k] += h * d;
+                    }
+                    let o = eval(&interp, vi, &y).outputs;
+                    o[ke] + o[pe]
+                };
+                let rate = |h: f64| (energy(h) - energy(-h)) / (2.0 * h);
+                let (h, p) = (1e-6, e.outputs[power]);
+                let (d1, d2) = (rate(h), rate(2.0 * h));
+                // The scale of the terms that cancel in the balance.
+                let scale = p.abs().max(d1.abs()).max((e.outputs[ke] + e.outputs[pe].abs()) * 1e-3).max(1e-12);
+                let err = (d1 - p).abs();
+                assert!(
+                    err <= 1e-6 * scale + 4.0 * (d1 - d2).abs(),
+                    "{}, {}: d(KE+PE)/dt = {d1} (or {d2} with twice the step) but the power is {p}",
+                    path.display(),
+                    v.name
+                );
+            }
+            balanced.push(format!("{} {}", path.file_name().unwrap().to_string_lossy(), v.name));
+        }
+    }
+    eprintln!("power balance checked for {} variants: {balanced:?}", balanced.len());
+    for expected in ["golfer6.gmodel EQNS1", "golfer6-rigid.gmodel EQNS1", "top.gmodel", "golfer-shaft12.gmodel EQNS1", "golfer7-pelvis.gmodel"] {
+        assert!(balanced.iter().any(|b| b.starts_with(expected)), "{expected} not checked: {balanced:?}");
     }
 }
 

@@ -1,7 +1,7 @@
 //! Property tests of the expression engine: canonicalization never changes a
 //! value, derivatives agree with finite differences, time derivatives agree
 //! with differences along a trajectory, and the mass matrix of the reference
-//! model is symmetric positive definite.
+//! model is the quadratic form of its kinetic energy, positive definite.
 
 use codegen::expr::{Arena, ExprId, Sym};
 use codegen::program::Program;
@@ -106,13 +106,28 @@ fn eval(a: &Arena, e: ExprId, x: &[f64]) -> f64 {
     }, &mut memo)
 }
 
-/// Values agree when both are finite and not ill-conditioned (huge values
-/// or cancellations make the direct and canonical forms differ by roundoff).
+/// Whether `t` at `x` is a value the canonical form must reproduce: every
+/// intermediate finite and at most 1e6, and no division by (nearly) zero —
+/// `0/(1/0)` is 0 evaluated as built but undefined, and the canonical form
+/// rightly need not agree. Cases that are not are skipped with
+/// `prop_assume!`, so proptest counts them and fails the test when too many
+/// are (its global reject limit) instead of passing silently.
+fn well_conditioned(t: &T, x: &[f64]) -> bool {
+    let ok = |v: f64| v.is_finite() && v.abs() <= 1e6;
+    let sub = match t {
+        T::X(_) | T::C(_) => true,
+        T::Add(a, b) | T::Sub(a, b) | T::Mul(a, b) => well_conditioned(a, x) && well_conditioned(b, x),
+        T::Div(a, b) => well_conditioned(a, x) && well_conditioned(b, x) && value(b, x).abs() >= 1e-6,
+        T::Pow(a, n) => well_conditioned(a, x) && (*n >= 0 || value(a, x).abs() >= 1e-6),
+        T::Sin(a) | T::Cos(a) | T::SqrtSq(a) => well_conditioned(a, x),
+    };
+    sub && ok(value(t, x))
+}
+
+/// `a` and `b` agree to `tol` relative to their size (plus `tol` absolute);
+/// a non-finite `b` never agrees with a finite `a`.
 fn agree(a: f64, b: f64, tol: f64) -> bool {
-    if !a.is_finite() || !b.is_finite() || a.abs() > 1e6 {
-        return true;
-    }
-    (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
+    b.is_finite() && (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
 }
 
 proptest! {
@@ -122,6 +137,7 @@ proptest! {
     fn simplification_never_changes_a_value(t in tree(), x in prop::array::uniform3(-2.0f64..2.0)) {
         let mut a = Arena::new();
         let e = build(&t, &mut a);
+        prop_assume!(well_conditioned(&t, &x));
         let direct = value(&t, &x);
         let canon = eval(&a, e, &x);
         prop_assert!(agree(direct, canon, 1e-9), "{direct} vs {canon}");
@@ -146,9 +162,8 @@ proptest! {
         let (fp2, fm2) = ({ let mut y = x; y[i as usize] += 2.0 * h; value(&t, &y) }, { let mut y = x; y[i as usize] -= 2.0 * h; value(&t, &y) });
         let fd2 = (fp2 - fm2) / (4.0 * h);
         // Central differences lose |f|·1e-10 to roundoff: skip large values.
-        if (fd - fd2).abs() < 1e-6 * (1.0 + fd.abs()) && value(&t, &x).abs() < 1e3 {
-            prop_assert!(agree(exact, fd, 1e-5), "exact {exact} vs fd {fd}");
-        }
+        prop_assume!(well_conditioned(&t, &xp) && well_conditioned(&t, &xm) && (fd - fd2).abs() < 1e-6 * (1.0 + fd.abs()) && value(&t, &x).abs() < 1e3);
+        prop_assert!(agree(fd, exact, 1e-5), "exact {exact} vs fd {fd}");
     }
 
     #[test]
@@ -168,14 +183,17 @@ proptest! {
         x[6..].copy_from_slice(&ud);
         let exact = eval(&a, d, &x);
         let fd2 = (value(&t, &at(2.0 * h)) - value(&t, &at(-2.0 * h))) / (4.0 * h);
-        if (fd - fd2).abs() < 1e-6 * (1.0 + fd.abs()) && value(&t, &at(0.0)).abs() < 1e3 {
-            prop_assert!(agree(exact, fd, 1e-5), "exact {exact} vs fd {fd}");
-        }
+        prop_assume!(well_conditioned(&t, &at(h)) && well_conditioned(&t, &at(-h)) && (fd - fd2).abs() < 1e-6 * (1.0 + fd.abs()) && value(&t, &at(0.0)).abs() < 1e3);
+        prop_assert!(agree(fd, exact, 1e-5), "exact {exact} vs fd {fd}");
     }
 }
 
+/// The mass matrix the program stores as its lower triangle is the quadratic
+/// form of the kinetic energy, which the model computes separately from the
+/// bodies' velocities (`KE = ½ uᵀ M u` for every `u` determines all of
+/// `M`, upper triangle included), and it is positive definite.
 #[test]
-fn golfer6_mass_matrix_is_symmetric_positive_definite() {
+fn golfer6_mass_matrix_is_the_kinetic_energy_form_and_positive_definite() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/golfer6.gmodel");
     let m = model_dsl::compile_path(&path).unwrap().model;
     let eq = codegen::derive(&m).unwrap();
@@ -185,6 +203,7 @@ fn golfer6_mass_matrix_is_symmetric_positive_definite() {
     let nm = n * (n + 1) / 2;
     let p = Program { bindings: v.program.bindings.clone(), outputs: v.program.bindings[..nm].to_vec() };
     let tape = Tape::build(&eq.arena, &p, nm, &eq.layout, eq.layout.n_inputs()).unwrap();
+    let energy = Tape::build(&eq.arena, &eq.energy, 2, &eq.layout, eq.layout.n_inputs()).unwrap();
     use rand::{RngExt, SeedableRng};
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
     for _ in 0..200 {
@@ -204,6 +223,17 @@ fn golfer6_mass_matrix_is_symmetric_positive_definite() {
                 mm[(j, i)] = out[k];
                 k += 1;
             }
+        }
+        // Against the kinetic energy at random speeds.
+        let mut regs = vec![0.0; energy.scratch_len()];
+        let mut ke = [0.0; 2];
+        for _ in 0..4 {
+            let u = nalgebra::DVector::from_fn(n, |_, _| rng.random_range(-10.0..10.0));
+            let s0 = 1 + eq.layout.coordinates.len();
+            x[s0..s0 + n].copy_from_slice(u.as_slice());
+            energy.eval(&x, &mut regs, &mut ke);
+            let form = 0.5 * (u.transpose() * &mm * &u)[(0, 0)];
+            assert!((form - ke[0]).abs() <= 1e-10 * ke[0].abs(), "½uᵀMu = {form} vs KE = {}", ke[0]);
         }
         let eig = mm.clone().symmetric_eigen().eigenvalues;
         let min = eig.iter().cloned().fold(f64::INFINITY, f64::min);

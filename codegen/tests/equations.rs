@@ -55,6 +55,19 @@ fn random_state(m: &Model, rng: &mut Xoshiro256PlusPlus) -> State {
     }
 }
 
+/// Component by component, `a[i]` agrees with `b[i]` to `tol` relative to
+/// its own size, beyond an absolute `floor` relative to the largest
+/// component: the roundoff the solve leaves in the small components
+/// ([`Oracle::roundoff`]). With one tolerance relative to the largest, a
+/// slow coordinate's acceleration beside the stiff shaft's (~1e6) would be
+/// checked only to ~1e-3 of its size.
+fn assert_close_each(what: &str, a: &[f64], b: &[f64], tol: f64, floor: f64) {
+    let scale = a.iter().chain(b).fold(0.0f64, |m, x| m.max(x.abs()));
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        assert!((x - y).abs() <= tol * y.abs() + floor * scale, "{what}[{i}]: {x} vs {y} (relative {:e}, largest {scale:e}, floor {floor:e})", (x - y).abs() / y.abs());
+    }
+}
+
 /// `a` and `b` agree to `tol` relative to the larger of the vector norms.
 fn assert_close(what: &str, a: &[f64], b: &[f64], tol: f64) {
     let scale = a.iter().chain(b).fold(0.0f64, |m, x| m.max(x.abs())).max(1e-300);
@@ -78,8 +91,9 @@ fn golfer6_every_variant_matches_the_numeric_derivation() {
             let s = random_state(&m, &mut rng);
             let sym = evaluate(&eq, &tapes, vi, &s, &oracle.consts);
             let num = oracle.solve(vi, &s);
-            assert_close(&format!("{} u'", v.name), &sym.udot, &num.udot, 1e-9);
-            assert_close(&format!("{} holding", v.name), &sym.holding, &num.holding, 1e-9);
+            let floor = oracle.roundoff(vi, &s);
+            assert_close_each(&format!("{} u'", v.name), &sym.udot, &num.udot, 1e-9, floor);
+            assert_close_each(&format!("{} holding", v.name), &sym.holding, &num.holding, 1e-9, floor);
             // q' = u with dependent speeds replaced.
             let real: Vec<f64> = eq.layout.speed_index.iter().map(|&i| num.state.u[i as usize]).collect();
             assert_close(&format!("{} q'", v.name), &sym.qdot, &real, 1e-12);
@@ -104,5 +118,66 @@ fn golfer6_every_variant_matches_the_numeric_derivation() {
             assert_close("grip torque", &sym.reactions[0..2], &[t.dot(&cb(0)), t.dot(&cb(1))], 1e-9);
             assert_close("wrist torque", &[t.dot(&cb(2))], &[tbc3], 1e-9);
         }
+    }
+}
+
+/// Every bundled model file, sorted.
+fn bundled_models() -> Vec<std::path::PathBuf> {
+    fn walk(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(&p, out);
+            } else if p.extension().is_some_and(|x| x == "gmodel") {
+                out.push(p);
+            }
+        }
+    }
+    let mut v = Vec::new();
+    walk(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../models"), &mut v);
+    v.sort();
+    v
+}
+
+/// The oracle on every bundled model it can read, every variant, each
+/// acceleration and holding torque to 1e-9 of its own size.
+#[test]
+fn every_bundled_model_the_oracle_reads_matches_it_component_by_component() {
+    let (mut read, mut skipped) = (Vec::new(), Vec::new());
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(20261223);
+    for path in bundled_models() {
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        let m = model_dsl::compile_path(&path).unwrap_or_else(|e| panic!("{}", e.render())).model;
+        if let Some(why) = Oracle::cannot_read(&m) {
+            skipped.push(format!("{name}: {why}"));
+            continue;
+        }
+        let eq = codegen::derive(&m).expect("derives");
+        let oracle = Oracle::new(&m);
+        let mut worst = 0.0f64;
+        for (vi, v) in m.variants.iter().enumerate() {
+            let tapes = eq.tapes(vi).expect("linearizes");
+            for _ in 0..5 {
+                let s = random_state(&m, &mut rng);
+                let num = oracle.solve(vi, &s);
+                let sym = evaluate(&eq, &tapes, vi, &s, &oracle.consts);
+                let floor = oracle.roundoff(vi, &s);
+                // The symbolic solution satisfies the oracle's equations,
+                // equation by equation, to the solve's roundoff...
+                let backward = oracle.backward_error(vi, &s, &sym.udot, &sym.holding);
+                assert!(backward <= floor, "{name} {}: backward error {backward:e}, roundoff {floor:e}", v.name);
+                worst = worst.max(backward / floor);
+                // ...and each acceleration and holding torque is the oracle's.
+                assert_close_each(&format!("{name} {} u'", v.name), &sym.udot, &num.udot, 1e-9, floor);
+                assert_close_each(&format!("{name} {} holding", v.name), &sym.holding, &num.holding, 1e-9, floor);
+                let real: Vec<f64> = eq.layout.speed_index.iter().map(|&i| num.state.u[i as usize]).collect();
+                assert_close_each(&format!("{name} {} q'", v.name), &sym.qdot, &real, 1e-12, 0.0);
+            }
+        }
+        read.push(format!("{name} (backward error at most {worst:.2} of the roundoff bound)"));
+    }
+    eprintln!("oracle read {read:?}; skipped {skipped:?}");
+    for expected in ["golfer6.gmodel", "golfer6-rigid.gmodel", "golfer-shaft4.gmodel", "golfer-shaft8.gmodel", "golfer-shaft12.gmodel", "golfer-arm.gmodel", "golfer7-pelvis.gmodel", "pendulum.gmodel"] {
+        assert!(read.iter().any(|r| r.starts_with(expected)), "the oracle no longer reads {expected}: read {read:?}, skipped {skipped:?}");
     }
 }

@@ -47,6 +47,40 @@ impl<'m> Oracle<'m> {
         Oracle { m, consts: m.constants.iter().map(|c| c.value).collect() }
     }
 
+    /// Why the oracle cannot derive `m`'s equations, if it cannot: it knows
+    /// trees of simple rotations by one coordinate or a constant each, with
+    /// `Q' = U`, forces, torques and joint spring–dampers, and no
+    /// configuration constraints, joint limits, point springs or particles.
+    /// (Unsupported expressions it meets while evaluating panic with a
+    /// message that starts `oracle:`.)
+    pub(crate) fn cannot_read(m: &Model) -> Option<String> {
+        if !m.constraints.is_empty() {
+            return Some("configuration constraints".into());
+        }
+        if !m.limits.is_empty() {
+            return Some("joint limits".into());
+        }
+        if m.loads.iter().any(|l| matches!(l, Load::PointSpring { .. })) {
+            return Some("point springs".into());
+        }
+        if m.points.iter().any(|p| p.mass.is_some()) {
+            return Some("particles".into());
+        }
+        for f in &m.frames[1..] {
+            match &f.orientation {
+                Some(o) if matches!(o.rotation, Rotation::Simple { .. }) => {}
+                Some(_) => return Some(format!("frame {}: a rotation by several angles", f.name)),
+                None => return Some(format!("frame {}: no orientation", f.name)),
+            }
+        }
+        for c in &m.coordinates {
+            if !matches!(&c.qdot, Qdot::Given(Expr::Speed(_))) {
+                return Some(format!("coordinate {}: a kinematic equation other than Q' = U", c.name));
+            }
+        }
+        None
+    }
+
     pub(crate) fn scalar(&self, e: &Expr, s: &State) -> f64 {
         let f = |x: &Expr| self.scalar(x, s);
         match e {
@@ -269,9 +303,11 @@ impl<'m> Oracle<'m> {
         (f, mm)
     }
 
-    /// Solves the equations of `variant` at a state (dependent speeds of the
-    /// variant's locks are replaced by their values first).
-    pub(crate) fn solve(&self, variant: usize, s: &State) -> Solution {
+    /// The equations of `variant` at a state as one linear system
+    /// `[M  -B; A 0] [u̇; τ] = [f0; 0]` in the real speeds' accelerations and
+    /// the holding torques, with the state whose dependent speeds (of the
+    /// variant's locks) are replaced by their values.
+    fn augmented(&self, variant: usize, s: &State) -> (DMatrix<f64>, DVector<f64>, State, Vec<usize>) {
         let real: Vec<usize> = (0..self.m.speeds.len()).filter(|&i| !self.m.speeds[i].auxiliary).collect();
         let n = real.len();
         let mut s = s.clone();
@@ -318,6 +354,53 @@ impl<'m> Oracle<'m> {
                 big[(n + j, i)] -= ci;
             }
         }
+        (big, rhs, s, real)
+    }
+
+    /// How far accelerations and holding torques (in the oracle's order)
+    /// are from satisfying the equations of `variant` at a state: the
+    /// componentwise backward error `max_i |r_i| / (Σ_j |A_ij||x_j| + |b_i|)`
+    /// of the linear system (Oettli–Prager), which roundoff keeps near
+    /// `eps` however ill-conditioned the system, where the error of the
+    /// solution itself grows with the condition number.
+    pub(crate) fn backward_error(&self, variant: usize, s: &State, udot: &[f64], holding: &[f64]) -> f64 {
+        let (big, rhs, _, _) = self.augmented(variant, s);
+        let x = DVector::from_iterator(udot.len() + holding.len(), udot.iter().chain(holding).copied());
+        let r = &big * &x - &rhs;
+        (0..r.len())
+            .map(|i| {
+                let scale: f64 = (0..x.len()).map(|j| (big[(i, j)] * x[j]).abs()).sum::<f64>() + rhs[i].abs();
+                r[i].abs() / scale.max(1e-300)
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// The relative roundoff that codegen's way of solving a variant
+    /// (range space: `u̇ = M⁻¹f₀ + M⁻¹Bτ`, see codegen/src/variants.rs) may
+    /// leave in its accelerations and holding torques at a state, relative
+    /// to their largest: `4·eps·κ(M)·ρ`, with `κ(M)` the condition number of
+    /// the full mass matrix and `ρ ≥ 1` how much larger the free
+    /// accelerations `M⁻¹f₀` are than the locked ones (the cancellation
+    /// when the loads a lock holds are large, as the springs of a rigid
+    /// club bent at random). Measured: at most a third of this over the
+    /// bundled models; a wrong term is off by orders of magnitude more.
+    pub(crate) fn roundoff(&self, variant: usize, s: &State) -> f64 {
+        let (big, rhs, st, real) = self.augmented(variant, s);
+        let (f0, mm) = self.generalized(&st, &real);
+        let sv = mm.clone().singular_values();
+        let free = mm.lu().solve(&f0).expect("nonsingular mass matrix").amax();
+        let locked = big.lu().solve(&rhs).expect("nonsingular").rows(0, real.len()).amax();
+        let rho = (free / locked.max(1e-300)).max(1.0);
+        4.0 * f64::EPSILON * (sv.max() / sv.min()) * rho
+    }
+
+    /// Solves the equations of `variant` at a state (dependent speeds of the
+    /// variant's locks are replaced by their values first).
+    pub(crate) fn solve(&self, variant: usize, s: &State) -> Solution {
+        let (big, rhs, s, real) = self.augmented(variant, s);
+        let n = real.len();
+        let locks: Vec<&Lock> = self.m.variants[variant].locks.iter().map(|l| &self.m.locks[l.index()]).collect();
+        let ml = locks.len();
         let x = big.lu().solve(&rhs).expect("nonsingular");
         let mut udot = vec![0.0; s.u.len()];
         for (i, &r) in real.iter().enumerate() {

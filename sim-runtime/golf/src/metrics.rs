@@ -131,29 +131,65 @@ fn optional(info: &ModelInfo, name: &Option<String>) -> Result<Option<usize>, St
     name.as_deref().map(|n| output(info, n)).transpose()
 }
 
+fn triple(info: &ModelInfo, names: &Option<[String; 3]>) -> Result<Option<[usize; 3]>, String> {
+    names.as_ref().map(|n| Ok([output(info, &n[0])?, output(info, &n[1])?, output(info, &n[2])?])).transpose()
+}
+
+/// The output columns the scenario's metrics read, resolved against the
+/// model once, so that the metrics themselves are a function of the
+/// recorded rows alone (and testable on constructed ones).
+#[derive(Clone, Debug, Default)]
+struct Columns {
+    speed: usize,
+    lead: Option<usize>,
+    droop: Option<usize>,
+    kick: Option<usize>,
+    elev: Option<usize>,
+    dev: Option<usize>,
+    miss: Option<usize>,
+    grip_force: Option<[usize; 3]>,
+    /// `[KE, PE, power]`.
+    energy: Option<[usize; 3]>,
+    /// Grip point, shaft-tip point and clubhead velocity, each `[x, y, z]`,
+    /// and "up".
+    plane: Option<([usize; 3], [usize; 3], [usize; 3], [f64; 3])>,
+}
+
+impl Columns {
+    fn resolve(info: &ModelInfo, m: &MetricOutputs) -> Result<Self, String> {
+        let pts: Vec<[usize; 3]> = m.stick_points.iter().map(|p| Ok([output(info, &p[0])?, output(info, &p[1])?, output(info, &p[2])?])).collect::<Result<_, String>>()?;
+        let plane = match (m.plane_grip, m.plane_tip, triple(info, &m.head_velocity)?, m.up) {
+            (Some(g), Some(tip), Some(hv), Some(up)) => {
+                if g >= pts.len() || tip >= pts.len() {
+                    return Err(format!("the swing plane's points {g} and {tip} are not among the {} stick points", pts.len()));
+                }
+                Some((pts[g], pts[tip], hv, up))
+            }
+            _ => None,
+        };
+        Ok(Columns {
+            speed: output(info, &m.speed)?,
+            lead: optional(info, &m.lead)?,
+            droop: optional(info, &m.droop)?,
+            kick: optional(info, &m.kick)?,
+            elev: optional(info, &m.elev)?,
+            dev: optional(info, &m.dev)?,
+            miss: optional(info, &m.miss)?,
+            grip_force: triple(info, &m.grip_force)?,
+            energy: triple(info, &m.energy)?,
+            plane,
+        })
+    }
+}
+
 /// The metrics of a recorded swing that reached impact.
 pub fn measure(drive: &Drive<'_>, scenario: &Scenario, result: &DriveResult, rows: &[Row]) -> Result<SwingMetrics, String> {
     let info = drive.info();
     let m: &MetricOutputs = &scenario.metrics;
     let impact = result.stop.as_ref().ok_or("no impact: the clubhead did not reach the ball before t_max")?;
-    let speed = output(info, &m.speed)?;
-    let (lead, droop, kick) = (optional(info, &m.lead)?, optional(info, &m.droop)?, optional(info, &m.kick)?);
-    let (elev, dev, miss) = (optional(info, &m.elev)?, optional(info, &m.dev)?, optional(info, &m.miss)?);
-    let triple = |names: &Option<[String; 3]>| -> Result<Option<[usize; 3]>, String> {
-        names.as_ref().map(|n| Ok([output(info, &n[0])?, output(info, &n[1])?, output(info, &n[2])?])).transpose()
-    };
-    let (gf, hv, energy) = (triple(&m.grip_force)?, triple(&m.head_velocity)?, triple(&m.energy)?);
-    let pts: Vec<[usize; 3]> = m.stick_points.iter().map(|p| Ok([output(info, &p[0])?, output(info, &p[1])?, output(info, &p[2])?])).collect::<Result<_, String>>()?;
-    let last = rows.last().ok_or("no recorded steps")?;
-    let at = |k: usize| last.outputs[k];
-    let fold = |k: usize, better: fn(f64, f64) -> bool| {
-        rows.iter().fold((rows[0].outputs[k], rows[0].t), |acc, r| if better(r.outputs[k], acc.0) { (r.outputs[k], r.t) } else { acc })
-    };
-    let max = |k: usize| fold(k, |a, b| a > b);
-    let min = |k: usize| fold(k, |a, b| a < b);
-    let deg = f64::to_degrees;
-    let cm = |v: f64| 100.0 * v;
-    // Dynamic loft and close: against the same pose with the shaft straight.
+    let columns = Columns::resolve(info, m)?;
+    // The reference of the dynamic loft and close: the impact pose with the
+    // shaft straight, evaluated by the model's kinematics.
     let straight = |k: usize| -> Result<f64, String> {
         let mut pose = impact.y.clone();
         for c in &m.shaft_coordinates {
@@ -169,33 +205,58 @@ pub fn measure(drive: &Drive<'_>, scenario: &Scenario, result: &DriveResult, row
         let p = info.kinematic_outputs.iter().position(|&j| j == k).ok_or_else(|| format!("output `{}` is not kinematic", info.outputs[k]))?;
         Ok(kin[p])
     };
-    let dynamic = |k: Option<usize>| -> Result<Option<f64>, String> { k.map(|k| Ok(deg(at(k) - straight(k)?))).transpose() };
-    // Swing plane through the shaft and the clubhead velocity.
-    let plane = match (m.plane_grip, m.plane_tip, hv, m.up) {
-        (Some(g), Some(tip), Some(hv), Some(up)) => {
-            if g >= pts.len() || tip >= pts.len() {
-                return Err(format!("the swing plane's points {g} and {tip} are not among the {} stick points", pts.len()));
-            }
-            Some(move |r: &Row| -> f64 {
-                let p = |i: usize| [r.outputs[pts[i][0]], r.outputs[pts[i][1]], r.outputs[pts[i][2]]];
-                let (a, b) = (p(g), p(tip));
-                let s = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-                let v = [r.outputs[hv[0]], r.outputs[hv[1]], r.outputs[hv[2]]];
-                let nrm = [s[1] * v[2] - s[2] * v[1], s[2] * v[0] - s[0] * v[2], s[0] * v[1] - s[1] * v[0]];
-                let len = (nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]).sqrt();
-                let c = ((nrm[0] * up[0] + nrm[1] * up[1] + nrm[2] * up[2]) / len).abs().min(1.0);
-                180.0 - c.acos().to_degrees()
-            })
-        }
-        _ => None,
+    let mut metrics = from_rows(&columns, rows, impact.t, &straight)?;
+    metrics.constraint_residual = result.constraint_residual;
+    metrics.phases = result.phases.iter().map(|(t, v)| (info.variants[*v].name.clone(), *t)).collect();
+    metrics.steps = result.steps;
+    metrics.rhs_evals = result.rhs_evals;
+    Ok(metrics)
+}
+
+/// The angle of the plane through the shaft `s` and the clubhead velocity
+/// `v` from the right horizontal (`up` a unit vector), degrees; NaN where
+/// the two are parallel.
+fn swing_plane_deg(s: [f64; 3], v: [f64; 3], up: [f64; 3]) -> f64 {
+    let nrm = [s[1] * v[2] - s[2] * v[1], s[2] * v[0] - s[0] * v[2], s[0] * v[1] - s[1] * v[0]];
+    let len = (nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]).sqrt();
+    if len == 0.0 || !len.is_finite() {
+        return f64::NAN;
+    }
+    let c = ((nrm[0] * up[0] + nrm[1] * up[1] + nrm[2] * up[2]) / len).abs().min(1.0);
+    180.0 - c.acos().to_degrees()
+}
+
+/// The metrics of recorded rows ending at impact (`impact_t`), where
+/// `straight(k)` is output `k` in the impact pose with the shaft straight.
+/// The run's own counts (phases, steps, constraint residual) are left empty.
+fn from_rows(c: &Columns, rows: &[Row], impact_t: f64, straight: &dyn Fn(usize) -> Result<f64, String>) -> Result<SwingMetrics, String> {
+    let last = rows.last().ok_or("no recorded steps")?;
+    let at = |k: usize| last.outputs[k];
+    // The extreme of a series and its time (the first, on a tie).
+    let extreme = |value: &dyn Fn(&Row) -> f64, better: fn(f64, f64) -> bool| {
+        rows.iter().map(|r| (value(r), r.t)).filter(|p| !p.0.is_nan()).fold(None, |acc: Option<(f64, f64)>, p| match acc {
+            Some(a) if !better(p.0, a.0) => Some(a),
+            _ => Some(p),
+        })
     };
-    let max_plane = plane.as_ref().map(|plane| {
-        rows.iter().map(|r| (plane(r), r.t)).filter(|p| p.0.is_finite()).fold((f64::NEG_INFINITY, 0.0), |a, p| if p.0 > a.0 { p } else { a })
+    let max = |k: usize| extreme(&|r: &Row| r.outputs[k], |a, b| a > b);
+    let min = |k: usize| extreme(&|r: &Row| r.outputs[k], |a, b| a < b);
+    let deg = f64::to_degrees;
+    let cm = |v: f64| 100.0 * v;
+    let dynamic = |k: Option<usize>| -> Result<Option<f64>, String> { k.map(|k| Ok(deg(at(k) - straight(k)?))).transpose() };
+    let plane = c.plane.map(|(g, tip, hv, up)| {
+        move |r: &Row| {
+            let p = |i: [usize; 3]| [r.outputs[i[0]], r.outputs[i[1]], r.outputs[i[2]]];
+            let (a, b, v) = (p(g), p(tip), p(hv));
+            swing_plane_deg([b[0] - a[0], b[1] - a[1], b[2] - a[2]], v, up)
+        }
     });
-    let radial = gf.map(|gf| move |r: &Row| -r.outputs[gf[0]]);
-    let max_radial = radial.map(|radial| rows.iter().fold((f64::NEG_INFINITY, 0.0), |a, r| if radial(r) > a.0 { (radial(r), r.t) } else { a }));
+    let max_plane = plane.as_ref().and_then(|plane| extreme(plane, |a, b| a > b));
+    // The pull along the shaft towards the hands: minus the outward component.
+    let radial = c.grip_force.map(|gf| move |r: &Row| -r.outputs[gf[0]]);
+    let max_radial = radial.as_ref().and_then(|radial| extreme(radial, |a, b| a > b));
     // Energy balance, trapezoidal work.
-    let energy_check = energy.map(|[ke, pe, power]| {
+    let energy_check = c.energy.map(|[ke, pe, power]| {
         let energy = |r: &Row| r.outputs[ke] + r.outputs[pe];
         let e0 = energy(&rows[0]);
         let scale = rows.iter().map(|r| energy(r).abs()).fold(0.0, f64::max).max(1e-300);
@@ -207,34 +268,182 @@ pub fn measure(drive: &Drive<'_>, scenario: &Scenario, result: &DriveResult, row
         }
         worst
     });
+    let first = |p: Option<(f64, f64)>| p.map(|p| p.0);
     Ok(SwingMetrics {
-        clubhead_speed: at(speed),
-        kick_velocity: kick.map(at),
-        max_kick_velocity: kick.map(|k| max(k).0),
-        lead_cm: lead.map(|k| cm(at(k))),
-        max_lead_cm: lead.map(|k| cm(max(k).0)),
-        toe_down_cm: droop.map(|k| cm(at(k))),
-        max_toe_down_cm: droop.map(|k| cm(min(k).0)),
-        dynamic_loft_deg: dynamic(elev)?,
-        dynamic_close_deg: dynamic(dev)?,
-        max_lag_cm: lead.map(|k| cm(min(k).0)),
-        max_toe_up_cm: droop.map(|k| cm(max(k).0)),
-        time_to_max_toe_up: droop.map(|k| max(k).1),
-        impact_time: impact.t,
-        miss_distance_cm: miss.map(|k| cm(at(k))),
-        face_elevation_deg: elev.map(|k| deg(at(k))),
-        face_deviation_deg: dev.map(|k| deg(at(k))),
+        clubhead_speed: at(c.speed),
+        kick_velocity: c.kick.map(at),
+        max_kick_velocity: c.kick.and_then(|k| first(max(k))),
+        lead_cm: c.lead.map(|k| cm(at(k))),
+        max_lead_cm: c.lead.and_then(|k| first(max(k))).map(cm),
+        toe_down_cm: c.droop.map(|k| cm(at(k))),
+        max_toe_down_cm: c.droop.and_then(|k| first(min(k))).map(cm),
+        dynamic_loft_deg: dynamic(c.elev)?,
+        dynamic_close_deg: dynamic(c.dev)?,
+        max_lag_cm: c.lead.and_then(|k| first(min(k))).map(cm),
+        max_toe_up_cm: c.droop.and_then(|k| first(max(k))).map(cm),
+        time_to_max_toe_up: c.droop.and_then(max).map(|p| p.1),
+        impact_time: impact_t,
+        miss_distance_cm: c.miss.map(|k| cm(at(k))),
+        face_elevation_deg: c.elev.map(|k| deg(at(k))),
+        face_deviation_deg: c.dev.map(|k| deg(at(k))),
         swing_plane_deg: plane.as_ref().map(|p| p(last)),
         max_swing_plane_deg: max_plane.map(|p| p.0),
         time_to_max_swing_plane: max_plane.map(|p| p.1),
         radial_force: radial.map(|r| r(last)),
         max_radial_force: max_radial.map(|p| p.0),
         time_to_max_radial_force: max_radial.map(|p| p.1),
-        tangential_force: gf.map(|gf| last.outputs[gf[1]].hypot(last.outputs[gf[2]])),
+        tangential_force: c.grip_force.map(|gf| last.outputs[gf[1]].hypot(last.outputs[gf[2]])),
         energy_check,
-        constraint_residual: result.constraint_residual,
-        phases: result.phases.iter().map(|(t, v)| (info.variants[*v].name.clone(), *t)).collect(),
-        steps: result.steps,
-        rhs_evals: result.rhs_evals,
+        constraint_residual: 0.0,
+        phases: Vec::new(),
+        steps: 0,
+        rhs_evals: 0,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Rows at `t = 0, dt, ..., 1` whose outputs are `f(t)`.
+    fn rows(n: usize, f: impl Fn(f64) -> Vec<f64>) -> Vec<Row> {
+        (0..=n)
+            .map(|i| {
+                let t = i as f64 / n as f64;
+                Row { t, variant: 0, y: vec![], inputs: vec![], outputs: f(t), reactions: vec![], ydot: vec![] }
+            })
+            .collect()
+    }
+
+    fn no_straight(_: usize) -> Result<f64, String> {
+        panic!("no dynamic loft or close asked")
+    }
+
+    fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol
+    }
+
+    #[test]
+    fn speeds_deflections_and_their_extremes_are_read_at_impact_and_over_the_swing() {
+        use std::f64::consts::PI;
+        // Outputs: speed, lead (m), droop (m), kick (m/s), miss (m).
+        // lead = 0.02 sin 2πt: max 2 cm at t = 0.25, most lag -2 cm at 0.75, 0 at impact.
+        // droop = -0.03 + 0.01 cos 2πt·... : max toe-up at t = 0 (first on a tie
+        // with t = 1), most toe-down at t = 0.5.
+        let r = rows(400, |t| vec![40.0 + t, 0.02 * (2.0 * PI * t).sin(), 0.01 * (2.0 * PI * t).cos() - 0.005, 0.04 * PI * (2.0 * PI * t).cos() + t, 0.003]);
+        let c = Columns { speed: 0, lead: Some(1), droop: Some(2), kick: Some(3), miss: Some(4), ..Columns::default() };
+        let m = from_rows(&c, &r, 1.0, &no_straight).unwrap();
+        assert_eq!(m.clubhead_speed, 41.0);
+        assert_eq!(m.impact_time, 1.0);
+        assert!(close(m.lead_cm.unwrap(), 0.0, 1e-12), "{m:?}");
+        assert!(close(m.max_lead_cm.unwrap(), 2.0, 1e-12), "{m:?}");
+        assert!(close(m.max_lag_cm.unwrap(), -2.0, 1e-12), "the most negative lead: {m:?}");
+        assert!(close(m.toe_down_cm.unwrap(), 0.5, 1e-12), "{m:?}");
+        assert!(close(m.max_toe_down_cm.unwrap(), -1.5, 1e-12), "the most negative droop: {m:?}");
+        assert!(close(m.max_toe_up_cm.unwrap(), 0.5, 1e-12), "{m:?}");
+        assert_eq!(m.time_to_max_toe_up, Some(0.0), "the first of equal maxima");
+        assert!(close(m.kick_velocity.unwrap(), 0.04 * PI + 1.0, 1e-12), "{m:?}");
+        assert!(close(m.max_kick_velocity.unwrap(), 0.04 * PI + 1.0, 1e-12), "{m:?}");
+        assert!(close(m.miss_distance_cm.unwrap(), 0.3, 1e-12), "{m:?}");
+        // Nothing asked, nothing computed: absent, not zero.
+        for absent in [m.dynamic_loft_deg, m.dynamic_close_deg, m.face_elevation_deg, m.swing_plane_deg, m.radial_force, m.tangential_force, m.energy_check] {
+            assert_eq!(absent, None);
+        }
+    }
+
+    #[test]
+    fn a_time_of_an_extreme_is_the_time_it_happened() {
+        let r = rows(10, |t| vec![0.0, 0.0, -(t - 0.3).powi(2)]);
+        let c = Columns { droop: Some(2), ..Columns::default() };
+        let m = from_rows(&c, &r, 1.0, &no_straight).unwrap();
+        assert!(close(m.time_to_max_toe_up.unwrap(), 0.3, 1e-12), "{m:?}");
+        assert!(close(m.max_toe_up_cm.unwrap(), 0.0, 1e-12));
+    }
+
+    #[test]
+    fn dynamic_loft_and_close_are_measured_against_the_straight_shaft() {
+        // Face elevation 0.30 rad and closing 0.05 rad at impact; with the
+        // shaft straight 0.20 and 0.08: the shaft adds 0.10 rad of loft and
+        // opens the face 0.03 rad.
+        let r = rows(4, |t| vec![0.0, 0.30 * t, 0.05 * t]);
+        let c = Columns { elev: Some(1), dev: Some(2), ..Columns::default() };
+        let straight = |k: usize| match k {
+            1 => Ok(0.20),
+            2 => Ok(0.08),
+            _ => Err(format!("output {k} asked")),
+        };
+        let m = from_rows(&c, &r, 1.0, &straight).unwrap();
+        assert!(close(m.dynamic_loft_deg.unwrap(), 0.10f64.to_degrees(), 1e-12), "{m:?}");
+        assert!(close(m.dynamic_close_deg.unwrap(), (-0.03f64).to_degrees(), 1e-12), "{m:?}");
+        // The face angles themselves are not relative to anything.
+        assert!(close(m.face_elevation_deg.unwrap(), 0.30f64.to_degrees(), 1e-12));
+        assert!(close(m.face_deviation_deg.unwrap(), 0.05f64.to_degrees(), 1e-12));
+        // The straight pose's failure is the metric's.
+        let failing = |_: usize| Err("no coordinate `QX`".to_string());
+        assert_eq!(from_rows(&c, &r, 1.0, &failing).unwrap_err(), "no coordinate `QX`");
+    }
+
+    #[test]
+    fn the_swing_plane_is_read_from_the_right_horizontal() {
+        // Shaft from the grip (outputs 0-2) to the tip (3-5) tilted `a` about
+        // the target line N1, the clubhead moving along N1 (6-8): a plane `a`
+        // above the horizontal, which the thesis reports as 180° - a.
+        let tilt = |t: f64| (40.0 + 20.0 * t * (1.0 - t) * 4.0).to_radians(); // 40° → 60° at t = 0.5 → 40°
+        let r = rows(100, |t| {
+            let a = tilt(t);
+            vec![1.0, 2.0, 3.0, 1.0, 2.0 + a.cos(), 3.0 + a.sin(), 30.0, 0.0, 0.0]
+        });
+        let c = Columns { plane: Some(([0, 1, 2], [3, 4, 5], [6, 7, 8], [0.0, 0.0, 1.0])), ..Columns::default() };
+        let m = from_rows(&c, &r, 1.0, &no_straight).unwrap();
+        assert!(close(m.swing_plane_deg.unwrap(), 140.0, 1e-9), "{m:?}");
+        assert!(close(m.max_swing_plane_deg.unwrap(), 140.0, 1e-9), "the plane steepest at the ends: {m:?}");
+        assert_eq!(m.time_to_max_swing_plane, Some(0.0));
+        // Leaning the other way reads the same angle (the plane is unoriented).
+        assert!(close(swing_plane_deg([0.0, -1.0, 1.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]), 135.0, 1e-12));
+        // A vertical plane is 90° either way; a horizontal one 180°.
+        assert!(close(swing_plane_deg([0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]), 90.0, 1e-12));
+        assert!(close(swing_plane_deg([0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]), 180.0, 1e-12));
+        // A shaft along the velocity spans no plane.
+        assert!(swing_plane_deg([1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 0.0, 1.0]).is_nan());
+    }
+
+    #[test]
+    fn the_grip_force_is_resolved_into_a_pull_towards_the_hands_and_a_magnitude_across() {
+        // Outward component -100 - 50 sin πt (a pull, largest at t = 0.5),
+        // across 3 and 4 at impact.
+        let r = rows(200, |t| vec![0.0, -100.0 - 50.0 * (std::f64::consts::PI * t).sin(), 3.0 * t, -4.0 * t]);
+        let c = Columns { grip_force: Some([1, 2, 3]), ..Columns::default() };
+        let m = from_rows(&c, &r, 1.0, &no_straight).unwrap();
+        assert!(close(m.radial_force.unwrap(), 100.0, 1e-9), "{m:?}");
+        assert!(close(m.max_radial_force.unwrap(), 150.0, 1e-9), "{m:?}");
+        assert!(close(m.time_to_max_radial_force.unwrap(), 0.5, 1e-12), "{m:?}");
+        assert!(close(m.tangential_force.unwrap(), 5.0, 1e-12), "{m:?}");
+    }
+
+    #[test]
+    fn the_energy_check_is_the_unaccounted_energy_relative_to_the_largest() {
+        // Power linear in time (exact under the trapezoidal rule), energy its
+        // integral: balanced to rounding.
+        let balanced = |t: f64| vec![0.0, 10.0 + 3.0 * t * t, 5.0 - 2.0 * t * t, 2.0 * t];
+        let c = Columns { energy: Some([1, 2, 3]), ..Columns::default() };
+        let m = from_rows(&c, &rows(50, balanced), 1.0, &no_straight).unwrap();
+        assert!(m.energy_check.unwrap() < 1e-14, "{m:?}");
+        // 0.16 J appears from nowhere at t ≥ 0.5; the largest energy is 16.16 J.
+        let leaky = |t: f64| {
+            let mut o = balanced(t);
+            o[1] += if t >= 0.5 { 0.16 } else { 0.0 };
+            o
+        };
+        let m = from_rows(&c, &rows(50, leaky), 1.0, &no_straight).unwrap();
+        assert!(close(m.energy_check.unwrap(), 0.16 / 16.16, 1e-12), "{m:?}");
+        // Work done but not counted in the power shows the same way.
+        let unpowered = |t: f64| vec![0.0, 10.0 + 3.0 * t * t, 5.0 - 2.0 * t * t, 0.0];
+        let m = from_rows(&c, &rows(50, unpowered), 1.0, &no_straight).unwrap();
+        assert!(close(m.energy_check.unwrap(), 1.0 / 16.0, 1e-12), "{m:?}");
+    }
+
+    #[test]
+    fn no_rows_is_an_error() {
+        assert_eq!(from_rows(&Columns::default(), &[], 0.3, &no_straight).unwrap_err(), "no recorded steps");
+    }
 }

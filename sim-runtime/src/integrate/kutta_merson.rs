@@ -846,6 +846,33 @@ mod tests {
         assert_eq!(km.stats().rhs_evals, 6);
     }
 
+    /// The error estimate is Merson's, to its coefficient: for `y' = -y`
+    /// the stages give `ERROR = 0.2 |Y1 - Y2| = h⁵/720` per unit of `y`
+    /// (see the type's docs), so with `RELERR` 5% above the ratio
+    /// `ERROR / |Y1|` at `h = 0.1/2^k` the call takes `k` halvings, and 5%
+    /// below it `k + 1`. The order and tolerance tests cannot see a
+    /// coefficient off by less than a factor of ~30; this sees 5%.
+    #[test]
+    fn steps_are_halved_exactly_where_mersons_error_estimate_says() {
+        // Down to h = 0.00625 (ERROR ~1e-14): below, roundoff in Y1 - Y2 is
+        // no longer small against 5%.
+        for k in 0..5 {
+            let h = 0.1 / f64::from(1u32 << k);
+            let z = -h;
+            let y1 = 1.0 + z + z * z / 2.0 + z.powi(3) / 6.0 + z.powi(4) / 24.0;
+            let ratio = h.powi(5) / 720.0 / y1;
+            for (relerr, halvings) in [(1.05 * ratio, k), (0.95 * ratio, k + 1)] {
+                let mut km = KuttaMerson::new(1, 0.1, 1e-300, relerr);
+                let (mut t, mut y) = (0.0, [1.0]);
+                km.advance(&mut Decay, &mut t, &mut y).unwrap();
+                let s = km.stats();
+                // For a linear problem the ratio is the same at every step:
+                // once accepted, the step neither halves nor doubles again.
+                assert_eq!((s.rejected, s.steps), (halvings, 1 << halvings), "h = {h}, RELERR = {relerr:e}");
+            }
+        }
+    }
+
     #[test]
     fn halving_then_clamped_second_step() {
         // RELERR = 1e-9: ERROR(0.1) = 1.39e-8 fails, ERROR(0.05) = 4.3e-10 passes,

@@ -1457,6 +1457,58 @@ mod tests {
         }
     }
 
+    /// The ellipsoid with condition 1e6: only a learned covariance makes it
+    /// as easy as the sphere.
+    fn ellipsoid(x: &[f64]) -> f64 {
+        let n = x.len() as f64;
+        x.iter().enumerate().map(|(i, v)| 1e6f64.powf(i as f64 / (n - 1.0)) * v * v).sum()
+    }
+
+    /// Evaluations to reach `target` from `mean` with spread `sigma`, one
+    /// run (no restarts) per seed 0..11; the median.
+    fn median_evaluations(f: fn(&[f64]) -> f64, n: usize, mean: f64, sigma: f64, target: f64) -> f64 {
+        let evals: Vec<f64> = (0..11)
+            .map(|seed| {
+                let mut c = CmaesConfig::new(vec![mean; n], vec![sigma; n]);
+                c.max_restarts = 0;
+                let report = minimise(Cmaes::new(c, seed).unwrap(), f, Some(target), 200_000);
+                let best = report.best.unwrap().objective;
+                // A run that stops short (Rosenbrock's local minimum) counts
+                // as the whole budget: the median still says how fast it is.
+                if best <= target { report.evaluations as f64 } else { 200_000.0 }
+            })
+            .collect();
+        median(&evals)
+    }
+
+    /// How many evaluations CMA-ES needs is part of what it is: dropping
+    /// its rank-one covariance update leaves every test of *whether* it
+    /// converges passing but costs 1.7–2× the evaluations on Rosenbrock and
+    /// the ellipsoid (measured: 8 490 and 7 710). The references are the
+    /// medians of Hansen's pycma (4.6, scripts/pycma-reference.py: `CMA_active=False`, the same start,
+    /// spread, population and target, seeds 1–11): 1 450, 4 260 and 4 350;
+    /// this implementation's are 1 520, 4 440 and 4 250. The band is ±20%.
+    #[test]
+    fn evaluations_to_converge_stay_in_their_bands() {
+        let mut outside = Vec::new();
+        for (name, f, n, mean, sigma, reference) in [
+            ("sphere 8-D", sphere as fn(&[f64]) -> f64, 8, 3.0, 2.0, SPHERE8),
+            ("ellipsoid 8-D", ellipsoid, 8, 3.0, 2.0, ELLIPSOID8),
+            ("rosenbrock 8-D", rosenbrock, 8, 0.0, 0.5, ROSENBROCK8),
+        ] {
+            let got = median_evaluations(f, n, mean, sigma, 1e-10);
+            eprintln!("{name}: median {got} evaluations to 1e-10 (pycma {reference})");
+            if !(0.8 * reference..=1.2 * reference).contains(&got) {
+                outside.push(format!("{name}: median {got} evaluations, pycma {reference}"));
+            }
+        }
+        assert!(outside.is_empty(), "outside the bands: {outside:?}");
+    }
+
+    const SPHERE8: f64 = 1450.0;
+    const ELLIPSOID8: f64 = 4260.0;
+    const ROSENBROCK8: f64 = 4350.0;
+
     #[test]
     fn ipop_finds_the_global_minimum_of_rastrigin_4d() {
         let mut successes = 0;

@@ -459,6 +459,81 @@ mod tests {
         10.0 - x.iter().map(|v| (v - 0.1).powi(2)).sum::<f64>()
     }
 
+    /// A small GA whose population is set by hand.
+    fn ga_with(population: Vec<Vec<f64>>) -> GeneticAlgorithm {
+        let mut config = GaConfig::thesis(population[0].len());
+        config.population_size = population.len();
+        config.max_generations = 30;
+        let mut ga = GeneticAlgorithm::new(config, 7).unwrap();
+        ga.population = population;
+        ga
+    }
+
+    /// The elite of the next generation is the best individual, unchanged,
+    /// wherever it stands in the population: first, inside or last.
+    #[test]
+    fn tell_carries_the_best_individual_unchanged_into_the_next_generation() {
+        let population: Vec<Vec<f64>> = (0..6).map(|i| vec![i as f64, 0.5 * i as f64]).collect();
+        for best in 0..6 {
+            let mut ga = ga_with(population.clone());
+            let scores: Vec<f64> = (0..6).map(|i| if i == best { 5.0 } else { i as f64 * 0.1 }).collect();
+            ga.tell(&population, &scores);
+            assert_eq!(ga.population()[0], population[best], "best at {best}");
+            assert_eq!(ga.population().len(), 6);
+        }
+    }
+
+    /// Ties go to the last of the best (Matlab's `b(popsize)` after `sort`);
+    /// failed (NaN, -∞) individuals are never the elite while one succeeds.
+    #[test]
+    fn ties_for_the_best_go_to_the_last_and_failures_never_lead() {
+        let population: Vec<Vec<f64>> = (0..6).map(|i| vec![i as f64]).collect();
+        let mut ga = ga_with(population.clone());
+        ga.tell(&population, &[1.0, 3.0, 2.0, 3.0, 0.0, -1.0]);
+        assert_eq!(ga.population()[0], population[3]);
+        let mut ga = ga_with(population.clone());
+        ga.tell(&population, &[f64::NAN, -2.0, f64::NEG_INFINITY, -3.0, f64::NAN, f64::NEG_INFINITY]);
+        assert_eq!(ga.population()[0], population[1]);
+        assert_eq!(elite_index(&[2.0, 2.0, 2.0]), 2);
+    }
+
+    /// End to end, generation after generation: each generation's first
+    /// individual is the previous one's best, so the best score never falls,
+    /// and the children are mutated copies of scored parents (every gene a
+    /// parent's plus a multiple 0..3 of the generation's step).
+    #[test]
+    fn elitism_holds_over_a_whole_run_and_children_are_mutated_parents() {
+        let mut config = GaConfig::thesis(3);
+        config.population_size = 12;
+        config.max_generations = 40;
+        let mut ga = GeneticAlgorithm::new(config, 11).unwrap();
+        let mut best_so_far = f64::NEG_INFINITY;
+        let mut first_best = None;
+        for generation in 1..=40u64 {
+            let population = ga.ask();
+            let scores: Vec<f64> = population.iter().map(|x| peak(x)).collect();
+            let best = scores.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            if generation > 1 {
+                assert_eq!(scores[0], best_so_far, "generation {generation}: the elite keeps the best score");
+            }
+            assert!(best >= best_so_far, "generation {generation}: best fell from {best_so_far} to {best}");
+            best_so_far = best;
+            first_best.get_or_insert(best);
+            let step = ga.mutation_step(generation);
+            ga.tell(&population, &scores);
+            for child in &ga.population()[1..] {
+                let from_some_parent = population.iter().any(|p| {
+                    p.iter().zip(child).all(|(a, b)| {
+                        let k = ((b - a) / step).abs();
+                        (k - k.round()).abs() < 1e-6 && k.round() <= 3.0
+                    })
+                });
+                assert!(from_some_parent, "generation {generation}: {child:?} is no mutation of a parent");
+            }
+        }
+        assert!(best_so_far > first_best.unwrap(), "progress: {best_so_far} from {first_best:?}");
+    }
+
     /// The thesis's GA with its own settings (200 × 2000) finds the peak.
     /// (Over seeds 1–3 and 2024 the worst observed gene error was 2.1e-3 and
     /// the worst objective deficit 7.3e-6, both with 8 genes: fitness-
