@@ -266,7 +266,6 @@ fn reproduce_quick_reports_the_shipped_swings_beside_the_thesis() {
     // Both readings, the reference first; the thesis's value beside ours.
     assert!(report.contains("1. `reference` (`models/golfer6.swing.json`") && report.contains("2. `free-timing` (`models/golfer6.free-timing.swing.json`"), "{report}");
     assert!(report.contains("Every cell: `reference` / `free-timing` (thesis)."), "{report}");
-    assert!(report.contains("(44.98)"), "{report}");
     // Seven conclusions, each judged for both readings and the thesis's numbers.
     let conclusions: Vec<&str> = report.lines().filter(|l| l.starts_with("| (")).collect();
     assert_eq!(conclusions.len(), 7, "{report}");
@@ -293,6 +292,12 @@ fn reproduce_quick_reports_the_shipped_swings_beside_the_thesis() {
     let (code, swing, err) = gsim(&["swing", "--json"]);
     assert_eq!(code, 0, "{err}");
     let swing = json(&swing);
+    // Side by side, medium/regular's clubhead speed: the two readings'
+    // swings, then the thesis's Table 3.1.2.1 value.
+    let side = &report[report.find("## The readings side by side").unwrap()..];
+    let row = side.lines().find(|l| l.starts_with("| Clubhead speed (m/s) |")).expect("the speed row");
+    let speed = |v: &serde_json::Value| v["clubhead_speed"].as_f64().unwrap();
+    assert_eq!(row.split(" | ").nth(5), Some(format!("{:.2} / {:.2} (44.98)", speed(&swing), speed(&json(&free))).as_str()), "{row}");
     let table = std::fs::read_to_string(dir.join("table_3_1_2_1.csv")).unwrap();
     assert_eq!(csv_value(&table, "clubhead_speed,medium,regular"), swing["clubhead_speed"].as_f64().unwrap());
     assert_eq!(csv_value(&table, "lead_cm,medium,regular"), swing["lead_cm"].as_f64().unwrap());
