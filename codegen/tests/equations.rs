@@ -181,3 +181,32 @@ fn every_bundled_model_the_oracle_reads_matches_it_component_by_component() {
         assert!(read.iter().any(|r| r.starts_with(expected)), "the oracle no longer reads {expected}: read {read:?}, skipped {skipped:?}");
     }
 }
+
+/// The range-space solve loses accuracy in golfer6-rigid only where its
+/// locked shaft joints hold large spring torques (a shaft bent at random):
+/// with the shaft straight, as in every swing, its equations satisfy the
+/// oracle's a thousand times more closely.
+#[test]
+fn the_rigid_club_straight_is_solved_to_roundoff() {
+    let m = model("golfer6-rigid.gmodel");
+    let eq = codegen::derive(&m).expect("derives");
+    let oracle = Oracle::new(&m);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+    let shaft: Vec<usize> = ["QD3", "QD2", "QE3", "QE2", "QF3", "QF2"].iter().map(|q| m.coordinates.iter().position(|c| c.name == *q).unwrap()).collect();
+    let mut worst = 0.0f64;
+    for (vi, v) in m.variants.iter().enumerate() {
+        let tapes = eq.tapes(vi).expect("linearizes");
+        for _ in 0..10 {
+            let mut s = random_state(&m, &mut rng);
+            for &i in &shaft {
+                s.q[i] = 0.0;
+            }
+            let sym = evaluate(&eq, &tapes, vi, &s, &oracle.consts);
+            let backward = oracle.backward_error(vi, &s, &sym.udot, &sym.holding);
+            // Measured: at most 1.0e-12 (RIGID5), 3.0e-9 with the shaft bent.
+            assert!(backward <= oracle.roundoff(vi, &s) && backward < 1e-11, "{}: backward error {backward:e}", v.name);
+            worst = worst.max(backward);
+        }
+    }
+    eprintln!("golfer6-rigid, shaft straight: backward error at most {worst:e}");
+}
