@@ -360,9 +360,9 @@ impl<'m> Oracle<'m> {
     /// How far accelerations and holding torques (in the oracle's order)
     /// are from satisfying the equations of `variant` at a state: the
     /// componentwise backward error `max_i |r_i| / (Σ_j |A_ij||x_j| + |b_i|)`
-    /// of the linear system (Oettli–Prager), which roundoff keeps near
-    /// `eps` however ill-conditioned the system, where the error of the
-    /// solution itself grows with the condition number.
+    /// of the linear system (Oettli–Prager). A backward-stable solve of
+    /// this system keeps it near `eps` however ill-conditioned the system;
+    /// codegen solves another, equivalent one (see [`Oracle::roundoff`]).
     pub(crate) fn backward_error(&self, variant: usize, s: &State, udot: &[f64], holding: &[f64]) -> f64 {
         let (big, rhs, _, _) = self.augmented(variant, s);
         let x = DVector::from_iterator(udot.len() + holding.len(), udot.iter().chain(holding).copied());

@@ -507,9 +507,11 @@ mod tests {
         config.population_size = 12;
         config.max_generations = 40;
         let mut ga = GeneticAlgorithm::new(config, 11).unwrap();
+        assert_eq!(ga.seed(), 11);
         let mut best_so_far = f64::NEG_INFINITY;
         let mut first_best = None;
         for generation in 1..=40u64 {
+            assert_eq!(ga.generation(), generation);
             let population = ga.ask();
             let scores: Vec<f64> = population.iter().map(|x| peak(x)).collect();
             let best = scores.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
@@ -662,6 +664,25 @@ mod tests {
         parent
     }
 
+    /// The wheel: each individual's share of [0, 1) is its weight's share
+    /// (the Matlab comparison above shares `cumulative_fitness`, so it
+    /// cannot see a wrong one).
+    #[test]
+    fn the_wheel_gives_each_individual_its_weights_share() {
+        assert_eq!(cumulative_fitness(&[1.0, 2.0, 1.0]), vec![0.25, 0.75, 1.0]);
+        let w = [1.0, 3.0, 0.0, 4.0];
+        let cumfit = cumulative_fitness(&w);
+        let n = 80_000;
+        let mut counts = [0usize; 4];
+        for i in 0..n {
+            counts[select_parent(&cumfit, &w, (i as f64 + 0.5) / n as f64)] += 1;
+        }
+        for k in 0..4 {
+            let share = counts[k] as f64 / n as f64;
+            assert!((share - w[k] / 8.0).abs() < 1e-4, "individual {k}: {share} of the wheel, weight {}", w[k]);
+        }
+    }
+
     #[test]
     fn roulette_matches_the_matlab_loop() {
         for seed in 0..200 {
@@ -684,6 +705,12 @@ mod tests {
         let cumfit = [0.5, 0.999_999_999];
         assert_eq!(select_parent(&cumfit, &[1.0, 1.0], 0.999_999_999_5), 1);
         assert_eq!(matlab_parent(&cumfit, 0.999_999_999_5), None);
+        // ...the last one that can be selected, past failures at the end;
+        let cumfit = [0.5, 0.999_999_999, 0.999_999_999];
+        assert_eq!(select_parent(&cumfit, &[1.0, 1.0, 0.0], 0.999_999_999_5), 1);
+        // and the last of all when none can (not reached: selection_weights
+        // gives every individual weight 1 when all failed).
+        assert_eq!(select_parent(&cumulative_fitness(&[0.0, 0.0]), &[0.0, 0.0], 0.3), 1);
         // Zero weights (failures) are never selected.
         let w = [0.0, 2.0, 0.0, 2.0, 0.0];
         let cumfit = cumulative_fitness(&w);
@@ -706,6 +733,8 @@ mod tests {
         );
         let w = selection_weights(&[-1.0, 1.0, 0.0, inf], 1e-3);
         assert_eq!(w, vec![0.002, 2.002, 1.002, 0.0]);
+        // A zero score is not positive: shifted, it keeps its small chance.
+        assert_eq!(selection_weights(&[0.0, 2.0], 1e-3), vec![0.002, 2.002]);
         assert_eq!(
             selection_weights(&[-5.0, -5.0, inf], 1e-3),
             vec![1.0, 1.0, 0.0]
@@ -776,6 +805,12 @@ mod tests {
                 .all(|&v| (0.0..0.25).contains(&v))
         );
         assert_eq!(ga.dimension(), 6);
+        // The population cap is inclusive.
+        let mut c = GaConfig::thesis(4);
+        c.population_size = MAX_POPULATION;
+        assert!(c.validate().is_ok());
+        c.population_size = MAX_POPULATION + 1;
+        assert!(c.validate().is_err());
     }
 
     fn run_ga(seed: u64, gens: u64) -> crate::optimize::Report {
