@@ -196,11 +196,11 @@ pub fn free_equations(k: &mut Kin<'_>) -> Result<FreeEquations, DeriveError> {
             mass[j][i] = x;
         }
     }
-    // f = Fᵣ + Fᵣ*|u̇ = 0 for the real speeds.
+    // f = Fᵣ + Fᵣ*|u̇ = 0 for the real speeds (`motion` has already set the
+    // auxiliary speeds and their rates to zero).
     let zero = k.ar.zero();
-    let real_rates: Vec<u32> = real.clone();
     let no_rates = move |s: Sym| match s {
-        Sym::SpeedDot(i) if real_rates.contains(&i) => Some(zero),
+        Sym::SpeedDot(_) => Some(zero),
         _ => None,
     };
     let mut memo = Default::default();

@@ -221,17 +221,14 @@ impl<'m> Kin<'m> {
             let num = dot3(ar, &wp, [&c23, &c31, &c12][index]);
             ar.div(num, det)
         };
-        // The angle is the coordinate or its negative (a negative axis).
-        let angle = angles[index];
+        // The angle is the coordinate (checked by model-dsl), or its
+        // negative where the axis is negative.
         let q = self.m.coordinates.iter().position(|c| c.name == coord).expect("coordinate exists") as u32;
-        let sq = self.ar.sym(Sym::Coord(q));
-        let sign = self.ar.diff(angle, Sym::Coord(q));
-        if sq == angle || self.ar.as_num(sign) == Some(1.0) {
-            Ok(rate)
-        } else if self.ar.as_num(sign) == Some(-1.0) {
-            Ok(self.ar.neg(rate))
-        } else {
-            Err(DeriveError::Unsupported(format!("`{coord}` is not a plain angle of its rotation")))
+        let sign = self.ar.diff(angles[index], Sym::Coord(q));
+        match self.ar.as_num(sign) {
+            Some(1.0) => Ok(rate),
+            Some(-1.0) => Ok(self.ar.neg(rate)),
+            _ => Err(DeriveError::Unsupported(format!("`{coord}` is not a plain angle of its rotation"))),
         }
     }
 
