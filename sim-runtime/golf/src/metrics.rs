@@ -405,6 +405,15 @@ mod tests {
         assert!(close(swing_plane_deg([0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]), 180.0, 1e-12));
         // A shaft along the velocity spans no plane.
         assert!(swing_plane_deg([1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 0.0, 1.0]).is_nan());
+        // The angle is the scene's, not its axes': the 40° plane turned by a
+        // rotation that mixes every axis reads 140° still.
+        let (a, b, c) = (0.7f64, -1.2f64, 2.1f64);
+        let rz = |x: [f64; 3], t: f64| [t.cos() * x[0] - t.sin() * x[1], t.sin() * x[0] + t.cos() * x[1], x[2]];
+        let rx = |x: [f64; 3], t: f64| [x[0], t.cos() * x[1] - t.sin() * x[2], t.sin() * x[1] + t.cos() * x[2]];
+        let turn = |x: [f64; 3]| rz(rx(rz(x, a), b), c);
+        let tilt = 40f64.to_radians();
+        let (shaft, velocity, up) = (turn([0.0, tilt.cos(), tilt.sin()]), turn([30.0, 0.0, 0.0]), turn([0.0, 0.0, 1.0]));
+        assert!(close(swing_plane_deg(shaft, velocity, up), 140.0, 1e-12), "{}", swing_plane_deg(shaft, velocity, up));
     }
 
     #[test]
@@ -440,6 +449,44 @@ mod tests {
         let unpowered = |t: f64| vec![0.0, 10.0 + 3.0 * t * t, 5.0 - 2.0 * t * t, 0.0];
         let m = from_rows(&c, &rows(50, unpowered), 1.0, &no_straight).unwrap();
         assert!(close(m.energy_check.unwrap(), 1.0 / 16.0, 1e-12), "{m:?}");
+    }
+
+    #[test]
+    fn the_columns_are_the_named_outputs_and_an_unknown_name_is_an_error() {
+        let names = ["E", "SPEED", "LEAD", "DROOP", "KICK", "ELEV", "DEV", "MISS", "F1", "F2", "F3", "KE", "PE", "POWER",
+            "GX", "GY", "GZ", "TX", "TY", "TZ", "VX", "VY", "VZ"];
+        let info = ModelInfo { outputs: names.iter().map(|s| s.to_string()).collect(), ..ModelInfo::default() };
+        let at = |n: &str| names.iter().position(|x| *x == n).unwrap();
+        let metrics = |extra: serde_json::Value| -> MetricOutputs {
+            let mut m = serde_json::json!({
+                "speed": "SPEED", "lead": "LEAD", "droop": "DROOP", "kick": "KICK", "elev": "ELEV", "dev": "DEV",
+                "miss": "MISS", "grip_force": ["F1", "F2", "F3"], "energy": ["KE", "PE", "POWER"],
+                "stick_points": [["GX", "GY", "GZ"], ["TX", "TY", "TZ"]], "plane_grip": 0, "plane_tip": 1,
+                "head_velocity": ["VX", "VY", "VZ"], "up": [0.0, 0.0, 1.0]
+            });
+            for (k, v) in extra.as_object().unwrap() {
+                m[k] = v.clone();
+            }
+            serde_json::from_value(m).unwrap()
+        };
+        let c = Columns::resolve(&info, &metrics(serde_json::json!({}))).unwrap();
+        assert_eq!(c.speed, at("SPEED"));
+        assert_eq!((c.lead, c.droop, c.kick), (Some(at("LEAD")), Some(at("DROOP")), Some(at("KICK"))));
+        assert_eq!((c.elev, c.dev, c.miss), (Some(at("ELEV")), Some(at("DEV")), Some(at("MISS"))));
+        assert_eq!(c.grip_force, Some([at("F1"), at("F2"), at("F3")]));
+        assert_eq!(c.energy, Some([at("KE"), at("PE"), at("POWER")]));
+        let (g, tip, v, up) = c.plane.unwrap();
+        assert_eq!((g, tip, v, up), ([at("GX"), at("GY"), at("GZ")], [at("TX"), at("TY"), at("TZ")], [at("VX"), at("VY"), at("VZ")], [0.0, 0.0, 1.0]));
+        // Unnamed optional outputs stay unread; a plane needs all four parts.
+        let bare = Columns::resolve(&info, &metrics(serde_json::json!({"lead": null, "up": null}))).unwrap();
+        assert_eq!((bare.lead, bare.plane), (None, None));
+        for (bad, why) in [
+            (serde_json::json!({"droop": "DRUP"}), "the model has no output `DRUP` (named by the scenario's metrics)"),
+            (serde_json::json!({"grip_force": ["F1", "F2", "F4"]}), "the model has no output `F4` (named by the scenario's metrics)"),
+            (serde_json::json!({"plane_tip": 2}), "the swing plane's points 0 and 2 are not among the 2 stick points"),
+        ] {
+            assert_eq!(Columns::resolve(&info, &metrics(bad)).unwrap_err(), why);
+        }
     }
 
     #[test]
