@@ -414,6 +414,15 @@ mod tests {
         let tilt = 40f64.to_radians();
         let (shaft, velocity, up) = (turn([0.0, tilt.cos(), tilt.sin()]), turn([30.0, 0.0, 0.0]), turn([0.0, 0.0, 1.0]));
         assert!(close(swing_plane_deg(shaft, velocity, up), 140.0, 1e-12), "{}", swing_plane_deg(shaft, velocity, up));
+        // And from recorded rows: the shaft is tip minus grip, wherever the grip is.
+        let grip = [0.3, -1.1, 0.8];
+        let r = rows(4, |_| {
+            let tip = [grip[0] + shaft[0], grip[1] + shaft[1], grip[2] + shaft[2]];
+            [grip, tip, velocity].concat()
+        });
+        let c = Columns { plane: Some(([0, 1, 2], [3, 4, 5], [6, 7, 8], up)), ..Columns::default() };
+        let m = from_rows(&c, &r, 1.0, &no_straight).unwrap();
+        assert!(close(m.swing_plane_deg.unwrap(), 140.0, 1e-12), "{m:?}");
     }
 
     #[test]
@@ -427,6 +436,10 @@ mod tests {
         assert!(close(m.max_radial_force.unwrap(), 150.0, 1e-9), "{m:?}");
         assert!(close(m.time_to_max_radial_force.unwrap(), 0.5, 1e-12), "{m:?}");
         assert!(close(m.tangential_force.unwrap(), 5.0, 1e-12), "{m:?}");
+        // A pull that stays at its largest: its time is when it got there.
+        let plateau = rows(10, |t| vec![0.0, -100.0 * t.min(0.3), 0.0, 0.0]);
+        let m = from_rows(&c, &plateau, 1.0, &no_straight).unwrap();
+        assert_eq!(m.time_to_max_radial_force, Some(0.3), "{m:?}");
     }
 
     #[test]
