@@ -115,9 +115,7 @@ pub trait Observer {
     /// Called for every event located (terminal or not), in time order,
     /// with the interpolated state at the event time. The default does
     /// nothing.
-    fn on_event(&mut self, index: usize, t: f64, y: &[f64]) {
-        let _ = (index, t, y);
-    }
+    fn on_event(&mut self, _index: usize, _t: f64, _y: &[f64]) {}
 }
 
 impl<F: FnMut(f64, &[f64])> Observer for F {
@@ -244,7 +242,10 @@ where
             let gb = eval_event(ev, i, sys, tb, integrator.y())?;
             g_new[i] = gb;
             if ev.direction.crossed(g_prev[i], gb) {
-                let tr = locate_root(&*integrator, sys, ev, i, ta, g_prev[i], tb, gb, &mut ybuf);
+                let tr = locate_root(ta, g_prev[i], tb, gb, ev.tolerance, |t| {
+                    integrator.dense_output(t, &mut ybuf);
+                    eval_event(ev, i, sys, t, &ybuf)
+                });
                 match tr {
                     Ok(tr) => found.push((tr, i)),
                     Err(e) => {
@@ -296,34 +297,29 @@ fn eval_event<S: OdeSystem + ?Sized>(
     }
 }
 
-/// Locates a zero of `g` along the dense output in the bracket `[ta, tb]`
-/// where `g(ta) = ga` is non-zero and `g(tb) = gb` has the opposite sign or
-/// is zero. Illinois iteration: regula falsi, halving the retained end's
-/// value when the same end is kept twice in a row; a trial point closer
-/// than `tol/2` to an end is moved to `tol/2` inside, so that the last
-/// iterate steps over the root; a bisection is forced when the bracket has
-/// not halved in three iterations. Returns the end of the final bracket on
-/// the `gb` side, which is within `tol` of the zero.
-#[allow(clippy::too_many_arguments)]
-fn locate_root<I, S>(
-    integrator: &I,
-    sys: &mut S,
-    ev: &mut Event<'_, S>,
-    index: usize,
+/// Locates a zero of `g` in the bracket `[ta, tb]` (either order), where
+/// `g(ta) = ga` is non-zero and `g(tb) = gb` has the opposite sign or is
+/// zero; `solve` passes `g` along the dense output. Illinois iteration:
+/// regula falsi, halving the retained end's value when the same end is kept
+/// twice in a row; a trial point closer than `tol/2` to an end is moved to
+/// `tol/2` inside, so that the last iterate steps over the root; a bisection
+/// is forced when the bracket has not halved in three iterations (at most
+/// four evaluations per halving, e.g. at a multiple zero), or when the
+/// trial point rounds onto an end (a `tol` below the spacing of doubles,
+/// where the search ends at adjacent doubles). Returns
+/// the end of the final bracket on the `gb` side, which is within `tol` of
+/// the zero.
+fn locate_root<E>(
     ta: f64,
     ga: f64,
     tb: f64,
     gb: f64,
-    ybuf: &mut [f64],
-) -> Result<f64, IntegrationError>
-where
-    I: Integrator,
-    S: OdeSystem + ?Sized,
-{
+    tol: f64,
+    mut g: impl FnMut(f64) -> Result<f64, E>,
+) -> Result<f64, E> {
     if gb == 0.0 {
         return Ok(tb);
     }
-    let tol = ev.tolerance;
     let (mut a, mut fa, mut b, mut fb) = (ta, ga, tb, gb);
     let mut side = 0i8;
     let mut ref_width = (b - a).abs();
@@ -346,17 +342,22 @@ where
         } else {
             b - fb * (b - a) / (fb - fa)
         };
-        let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+        let (lo, hi) = (a.min(b), a.max(b));
         let margin = 0.5 * tol;
         if !t.is_finite() {
             t = 0.5 * (a + b);
         }
         t = t.clamp(lo + margin, hi - margin);
         if t == a || t == b {
-            break; // floating-point resolution of t reached
+            // The trial point rounds onto an end (a tolerance below the
+            // spacing of doubles): bisect instead, until the ends are
+            // adjacent doubles.
+            t = 0.5 * (a + b);
+            if t == a || t == b {
+                break;
+            }
         }
-        integrator.dense_output(t, ybuf);
-        let gt = eval_event(ev, index, sys, t, ybuf)?;
+        let gt = g(t)?;
         if gt == 0.0 {
             return Ok(t);
         }
@@ -795,5 +796,153 @@ mod tests {
         assert!(Direction::Either.crossed(1.0, -1.0));
         assert!(!Direction::Either.crossed(0.0, -1.0));
         assert!(!Direction::Either.crossed(1.0, 2.0));
+    }
+
+    /// The point `locate_root` returns for `f` on `[ta, tb]`, and how many
+    /// times it evaluated `f` (the ends not counted).
+    fn root_of(ta: f64, tb: f64, tol: f64, f: &dyn Fn(f64) -> f64) -> (f64, usize) {
+        let mut calls = 0;
+        let r = locate_root(ta, f(ta), tb, f(tb), tol, |t| {
+            calls += 1;
+            Ok::<f64, ()>(f(t))
+        })
+        .unwrap();
+        (r, calls)
+    }
+
+    /// Test functions on [0, 1] with their zeros: linear, smooth simple
+    /// zeros of different curvature, a steep one, and a triple zero (where
+    /// plain regula falsi keeps one end for ever).
+    fn root_cases() -> Vec<(&'static str, Box<dyn Fn(f64) -> f64>, f64)> {
+        vec![
+            ("linear", Box::new(|t| 3.0 * (t - 0.3)), 0.3),
+            ("cubic", Box::new(|t: f64| t.powi(3) - 0.125), 0.5),
+            ("exp", Box::new(|t: f64| t.exp() - 2.0), std::f64::consts::LN_2),
+            ("cosine", Box::new(|t: f64| (3.0 * t).cos()), std::f64::consts::PI / 6.0),
+            ("power10", Box::new(|t: f64| t.powi(10) - 0.5), 0.5f64.powf(0.1)),
+            ("steep", Box::new(|t: f64| (50.0 * (t - 0.7)).tanh()), 0.7),
+            ("triple", Box::new(|t: f64| (t - 0.2).powi(3)), 0.2),
+        ]
+    }
+
+    /// Evaluations plain bisection needs to shrink `width` to `tol`.
+    fn bisections(width: f64, tol: f64) -> usize {
+        (width / tol).log2().ceil() as usize
+    }
+
+    #[test]
+    fn root_is_within_tolerance_on_the_new_sign_side() {
+        for (name, f, root) in root_cases() {
+            for (ta, tb) in [(0.0, 1.0), (1.0, 0.0)] {
+                for sign in [1.0, -1.0] {
+                    let g = |t: f64| sign * f(t);
+                    for tol in [1e-3, 1e-6, 1e-12] {
+                        let (r, _) = root_of(ta, tb, tol, &g);
+                        let case = format!("{name} on [{ta}, {tb}], sign {sign}, tol {tol}: {r}");
+                        assert!((r - root).abs() <= tol, "{case}: error {:e}", r - root);
+                        assert!(r >= 0.0 && r <= 1.0, "{case}");
+                        let gr = g(r);
+                        assert!(gr == 0.0 || (gr > 0.0) == (g(tb) > 0.0), "{case}: g = {gr:e}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn illinois_converges_superlinearly_and_never_stalls() {
+        let tol = 1e-12;
+        let bisect = bisections(1.0, tol);
+        for (name, f, _) in root_cases() {
+            for (ta, tb) in [(0.0, 1.0), (1.0, 0.0)] {
+                let (_, calls) = root_of(ta, tb, tol, &*f);
+                // A simple zero: regula falsi with the Illinois correction
+                // is superlinear, a fraction of bisection's 40 evaluations.
+                // The triple zero: the forced bisection halves the bracket
+                // at least every fourth evaluation.
+                let bound = if name == "triple" { 4 * bisect + 2 } else { 15 };
+                assert!(calls <= bound, "{name} on [{ta}, {tb}]: {calls} evaluations > {bound}");
+            }
+        }
+        // A linear g is exact at the first regula-falsi point; one more
+        // evaluation, tol/2 beyond it, closes the bracket.
+        let (r, calls) = root_of(0.0, 1.0, 1e-9, &|t| 2.0 * t - 0.5);
+        assert!((r - 0.25).abs() <= 1e-9 && calls <= 2, "{r} after {calls}");
+    }
+
+    #[test]
+    fn root_at_the_far_end_or_below_resolution() {
+        // g(tb) = 0: tb itself, without evaluating.
+        let (r, calls) = root_of(0.0, 1.0, 1e-9, &|t| t - 1.0);
+        assert_eq!((r, calls), (1.0, 0));
+        // A tolerance below the spacing of doubles near the zero: the
+        // iteration stops at adjacent doubles, long before its cap.
+        let root = 1.5f64.sqrt();
+        let (r, calls) = root_of(1.0, 2.0, 1e-300, &|t| t * t - 1.5);
+        assert!((r - root).abs() <= 4.0 * f64::EPSILON, "{r}");
+        assert!(calls < 60, "{calls} evaluations");
+        let (r, calls) = root_of(2.0, 1.0, 1e-300, &|t| (t - root).powi(3));
+        assert!((r - root).abs() <= 1e-5, "{r}");
+        assert!(calls <= 4 * 60, "{calls} evaluations");
+    }
+
+    #[test]
+    fn an_error_of_g_ends_the_search() {
+        let mut calls = 0;
+        let r = locate_root(0.0, -1.0, 1.0, 1.0, 1e-9, |t| {
+            calls += 1;
+            if calls == 3 { Err(t) } else { Ok(t - 0.3) }
+        });
+        assert!(matches!(r, Err(t) if t > 0.0 && t < 1.0), "{r:?}");
+        assert_eq!(calls, 3);
+    }
+
+    #[test]
+    fn event_tolerance_must_be_positive() {
+        for tol in [0.0, -1e-9, f64::NAN] {
+            let mut integ = DormandPrince54::new(2, DormandPrinceOptions::default());
+            let mut y = [1.0, 0.0];
+            let mut events = [Event::new(|_: &mut Osc, _t, y: &[f64]| y[0]).with_tolerance(tol)];
+            let r = solve(&mut integ, &mut Osc, 0.0, &mut y, 5.0, &mut events, &mut NoObserver);
+            assert!(matches!(r, Err(IntegrationError::InvalidArgument(_))), "{tol}: {r:?}");
+            assert_eq!(y, [1.0, 0.0], "nothing integrated");
+        }
+    }
+
+    #[test]
+    fn events_in_one_step_are_taken_in_the_direction_of_time() {
+        // Two zeros 1e-9 apart, inside one step whichever way time runs:
+        // the first one reached is reported first and, terminal, stops.
+        struct Rec(Vec<(usize, f64)>);
+        impl Observer for Rec {
+            fn on_step(&mut self, _t: f64, _y: &[f64]) {}
+            fn on_event(&mut self, index: usize, t: f64, _y: &[f64]) {
+                self.0.push((index, t));
+            }
+        }
+        for (t_end, near, far) in [(5.0, 1.0, 1.0 + 1e-9), (-5.0, -1.0, -1.0 - 1e-9)] {
+            for terminal in [false, true] {
+                let mut integ = DormandPrince54::new(2, DormandPrinceOptions::default());
+                let mut y = [1.0, 0.0];
+                let mut events = [
+                    Event::new(move |_: &mut Osc, t, _y: &[f64]| t - far).with_terminal(terminal),
+                    Event::new(move |_: &mut Osc, t, _y: &[f64]| t - near).with_terminal(terminal),
+                ];
+                let mut rec = Rec(vec![]);
+                let r = solve(&mut integ, &mut Osc, 0.0, &mut y, t_end, &mut events, &mut rec)
+                    .unwrap();
+                let case = format!("to {t_end}, terminal {terminal}: {:?}", rec.0);
+                assert_eq!(rec.0[0].0, 1, "{case}");
+                assert!((rec.0[0].1 - near).abs() < 1e-12, "{case}");
+                if terminal {
+                    assert_eq!(rec.0.len(), 1, "{case}");
+                    assert!(matches!(r, StopReason::Event { index: 1, .. }), "{case}");
+                } else {
+                    assert_eq!(rec.0.len(), 2, "{case}");
+                    assert_eq!(rec.0[1].0, 0, "{case}");
+                    assert_eq!(r, StopReason::Reached, "{case}");
+                }
+            }
+        }
     }
 }
