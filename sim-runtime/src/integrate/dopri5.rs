@@ -206,19 +206,9 @@ impl DormandPrince54 {
         }
     }
 
-    /// The options.
-    pub fn options(&self) -> &DormandPrinceOptions {
-        &self.opts
-    }
-
     /// The step size that the next step will try.
     pub fn step_size(&self) -> f64 {
         self.h
-    }
-
-    /// Resets the statistics counters.
-    pub fn reset_stats(&mut self) {
-        self.stats = Stats::default();
     }
 
     /// One attempt with step `h` from `(t, y)`: fills `y1`, `k2..k7`,

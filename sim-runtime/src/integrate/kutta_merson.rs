@@ -257,11 +257,6 @@ impl KuttaMerson {
         self.hc = self.integstp;
     }
 
-    /// Resets the statistics counters.
-    pub fn reset_stats(&mut self) {
-        self.stats = Stats::default();
-    }
-
     /// The `COM = 0` call of KUTTA: evaluates `f(t, y)` once (Autolev's
     /// initialisation call, `CALL EQNS(T, Y, F0, 1)`). It has no effect on
     /// the integration, since every integration call re-evaluates the

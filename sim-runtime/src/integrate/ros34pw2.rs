@@ -351,19 +351,9 @@ impl Ros34Pw2 {
         }
     }
 
-    /// The options.
-    pub fn options(&self) -> &Ros34Pw2Options {
-        &self.opts
-    }
-
     /// The step size that the next step will try.
     pub fn step_size(&self) -> f64 {
         self.h
-    }
-
-    /// Resets the statistics counters.
-    pub fn reset_stats(&mut self) {
-        self.stats = Stats::default();
     }
 
     /// Evaluates `W` and `f_t` at the current state if the reuse policy
@@ -1112,5 +1102,125 @@ mod tests {
             s.rhs_evals,
             2 + 3 * s.jacobian_evals + 3 * (s.steps + s.rejected) + s.steps
         );
+    }
+
+    #[test]
+    fn first_step_size() {
+        // Hairer's heuristic with order 3 on y' = -y, y0 = 1,
+        // rtol = atol = 1e-6 (the hand computation of dopri5's test):
+        // h = min(1, (0.01 / 5e5)^(1/3), 10).
+        let opts = Ros34Pw2Options { rtol: 1e-6, atol: 1e-6, ..Default::default() };
+        let mut r = Ros34Pw2::new(1, opts);
+        r.start(&mut Decay, 0.0, &[1.0], 10.0).unwrap();
+        let expect = (2e-8f64).powf(1.0 / 3.0);
+        assert!((r.step_size() - expect).abs() < 1e-12 * expect, "{}", r.step_size());
+        // The step taken is the one announced, when accepted at once.
+        r.step(&mut Decay).unwrap();
+        assert_eq!(r.stats().rejected, 0);
+        assert!((r.t() - r.t_prev() - expect).abs() < 1e-15, "{}", r.t() - r.t_prev());
+        let next = r.step_size();
+        assert!(next > expect, "{next}");
+        r.step(&mut Decay).unwrap();
+        assert!((r.t() - r.t_prev() - next).abs() < 1e-15, "{}", r.t() - r.t_prev());
+        // A given first step keeps its size, points the way time runs and
+        // is capped by the maximum step.
+        for (t_end, h0, hmax, expect) in [
+            (10.0, 0.1, None, 0.1),
+            (-10.0, 0.1, None, -0.1),
+            (10.0, -0.1, None, 0.1),
+            (10.0, 0.1, Some(0.05), 0.05),
+        ] {
+            let opts = Ros34Pw2Options { initial_step: Some(h0), max_step: hmax, ..opts };
+            let mut r = Ros34Pw2::new(1, opts);
+            r.start(&mut Decay, 0.0, &[1.0], t_end).unwrap();
+            assert_eq!(r.step_size(), expect, "h0 {h0}, t_end {t_end}, hmax {hmax:?}");
+        }
+    }
+
+    /// A non-autonomous nonlinear system with its Jacobian and `∂f/∂t`.
+    struct Forced;
+    impl Forced {
+        fn jacobian(t: f64, y: &[f64]) -> [f64; 4] {
+            [-2.0 * y[0], (3.0 * t).sin(), y[1], y[0] - 0.5 * y[1]]
+        }
+        fn time_derivative(t: f64, y: &[f64]) -> [f64; 2] {
+            [3.0 * (3.0 * t).cos() * y[1], 2.0 * t]
+        }
+    }
+    impl OdeSystem for Forced {
+        fn dim(&self) -> usize {
+            2
+        }
+        fn rhs(&mut self, t: f64, y: &[f64], d: &mut [f64]) -> Result<(), super::super::RhsError> {
+            d[0] = -y[0] * y[0] + (3.0 * t).sin() * y[1];
+            d[1] = y[0] * y[1] - 0.25 * y[1] * y[1] + t * t;
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn finite_difference_jacobian_and_time_derivative() {
+        // As a W-method the integrator keeps its order with a wrong matrix,
+        // so the solution alone cannot tell a wrong Jacobian: compare it.
+        for t in [2.0, -0.3, 5.0] {
+            let y = [0.7, -1.3];
+            let mut r = Ros34Pw2::new(2, Ros34Pw2Options::default());
+            r.start(&mut Forced, t, &y, t + 1.0).unwrap();
+            r.update_jacobian(&mut Forced).unwrap();
+            let (jac, ft) = (Forced::jacobian(t, &y), Forced::time_derivative(t, &y));
+            for k in 0..4 {
+                assert!((r.jac[k] - jac[k]).abs() < 1e-6 * (1.0 + jac[k].abs()), "t {t}: J[{k}] {} vs {}", r.jac[k], jac[k]);
+            }
+            for i in 0..2 {
+                assert!((r.ft[i] - ft[i]).abs() < 1e-6 * (1.0 + ft[i].abs()), "t {t}: ft[{i}] {} vs {}", r.ft[i], ft[i]);
+            }
+        }
+    }
+
+    /// y' = λ(t) y with λ going from -1 to -1e5 around t = 1, its Jacobian
+    /// provided; records the times at which the Jacobian is formed.
+    struct Stiffening {
+        jac_times: Vec<f64>,
+    }
+    impl Stiffening {
+        fn lambda(t: f64) -> f64 {
+            -1.0 - 0.5e5 * (1.0 + (50.0 * (t - 1.0)).tanh())
+        }
+    }
+    impl OdeSystem for Stiffening {
+        fn dim(&self) -> usize {
+            1
+        }
+        fn rhs(&mut self, t: f64, y: &[f64], d: &mut [f64]) -> Result<(), super::super::RhsError> {
+            d[0] = Self::lambda(t) * y[0];
+            Ok(())
+        }
+        fn jacobian(&mut self, t: f64, _y: &[f64], jac: &mut [f64]) -> Result<bool, super::super::RhsError> {
+            self.jac_times.push(t);
+            jac[0] = Self::lambda(t);
+            Ok(true)
+        }
+    }
+
+    #[test]
+    fn a_badly_rejected_step_refreshes_the_jacobian() {
+        // With reuse for up to 10 000 steps, the Jacobian of the mild phase
+        // would make every stiff step explicit-like (h ≲ 3e-5, ~3e4
+        // steps): only the refresh after a rejection keeps it implicit.
+        let opts = Ros34Pw2Options { jacobian_max_age: 10_000, time_derivative: false, ..Default::default() };
+        let mut r = Ros34Pw2::new(1, opts);
+        let mut sys = Stiffening { jac_times: vec![] };
+        let mut y = [1.0];
+        r.solve(&mut sys, 0.0, &mut y, 2.0, &mut [], &mut NoObserver).unwrap();
+        let s = r.stats();
+        assert!(s.steps < 2000, "{s:?}");
+        assert!(s.jacobian_evals >= 2, "{s:?}");
+        assert!(sys.jac_times.iter().any(|&t| Stiffening::lambda(t) < -1e4), "{:?}", sys.jac_times);
+        // Never formed twice at the same point.
+        for w in sys.jac_times.windows(2) {
+            assert!(w[1] > w[0], "{:?}", sys.jac_times);
+        }
+        assert_eq!(s.jacobian_evals as usize, sys.jac_times.len());
+        assert!(y[0].abs() < 1e-6, "{}", y[0]);
     }
 }

@@ -232,8 +232,10 @@ pub enum IntegrationError {
     InvalidArgument(&'static str),
 }
 
-/// Counters accumulated by an integrator over its lifetime (they are not
-/// reset by a restart; call the integrator's `reset_stats`).
+/// Counters accumulated by an integrator over its lifetime: a restart does
+/// not reset them, so the cost of one integration is the difference of
+/// [`Integrator::stats`](crate::integrate::Integrator::stats) before and
+/// after it.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Stats {
     /// Accepted steps.
