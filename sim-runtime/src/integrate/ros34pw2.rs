@@ -1223,4 +1223,30 @@ mod tests {
         assert_eq!(s.jacobian_evals as usize, sys.jac_times.len());
         assert!(y[0].abs() < 1e-6, "{}", y[0]);
     }
+
+    #[test]
+    fn a_non_finite_provided_jacobian_names_its_row() {
+        struct BadJacobian;
+        impl OdeSystem for BadJacobian {
+            fn dim(&self) -> usize {
+                3
+            }
+            fn rhs(&mut self, _t: f64, y: &[f64], d: &mut [f64]) -> Result<(), super::super::RhsError> {
+                d.copy_from_slice(y);
+                Ok(())
+            }
+            fn jacobian(&mut self, _t: f64, _y: &[f64], jac: &mut [f64]) -> Result<bool, super::super::RhsError> {
+                jac.fill(0.0);
+                jac[2 * 3 + 1] = f64::INFINITY; // ∂f_2/∂y_1
+                Ok(true)
+            }
+        }
+        let mut r = Ros34Pw2::new(3, Ros34Pw2Options::default());
+        let mut y = [1.0, 2.0, 3.0];
+        let e = r.solve(&mut BadJacobian, 0.5, &mut y, 1.0, &mut [], &mut NoObserver).unwrap_err();
+        assert!(
+            matches!(e, IntegrationError::NonFinite { t, index: 2, quantity: Quantity::Derivative } if t == 0.5),
+            "{e:?}"
+        );
+    }
 }
