@@ -789,31 +789,43 @@ mod tests {
     }
 
     fn fixed(p: &Problem, jac: JacMode, max_age: usize, nsteps: usize) -> (f64, f64) {
-        let mut sys = p.sys_with(jac);
+        fixed_steps(&mut p.sys_with(jac), &p.y0, p.t1, &|t| p.exact(t), max_age, nsteps)
+    }
+
+    /// `nsteps` equal steps from 0 to `t1` (the Jacobian reused for
+    /// `max_age` steps): the error at `t1` and the worst dense-output error.
+    fn fixed_steps<Sy: OdeSystem>(
+        sys: &mut Sy,
+        y0: &[f64],
+        t1: f64,
+        exact: &dyn Fn(f64) -> Vec<f64>,
+        max_age: usize,
+        nsteps: usize,
+    ) -> (f64, f64) {
         let mut r = Ros34Pw2::new(
-            p.y0.len(),
+            y0.len(),
             Ros34Pw2Options {
                 jacobian_max_age: max_age,
                 ..Default::default()
             },
         );
-        r.start(&mut sys, 0.0, &p.y0, p.t1).unwrap();
-        let h = p.t1 / nsteps as f64;
+        r.start(sys, 0.0, y0, t1).unwrap();
+        let h = t1 / nsteps as f64;
         let mut worst_dense: f64 = 0.0;
-        let mut out = vec![0.0; p.y0.len()];
+        let mut out = vec![0.0; y0.len()];
         for k in 0..nsteps {
-            r.update_jacobian(&mut sys).unwrap();
-            let Attempt::Done(_) = r.attempt(&mut sys, h).unwrap() else {
+            r.update_jacobian(sys).unwrap();
+            let Attempt::Done(_) = r.attempt(sys, h).unwrap() else {
                 panic!()
             };
-            assert!(r.commit(&mut sys, h, k + 1 == nsteps).unwrap().is_none());
+            assert!(r.commit(sys, h, k + 1 == nsteps).unwrap().is_none());
             for th in [0.3, 0.6] {
                 let t = r.t_prev + th * h;
                 r.dense_output(t, &mut out);
-                worst_dense = worst_dense.max(max_err(&out, &p.exact(t)));
+                worst_dense = worst_dense.max(max_err(&out, &exact(t)));
             }
         }
-        (max_err(&r.y, &p.exact(p.t1)), worst_dense)
+        (max_err(&r.y, &exact(t1)), worst_dense)
     }
 
     #[test]
@@ -841,6 +853,31 @@ mod tests {
                 assert!(dorder > 2.7, "{} {jac:?}: dense order {dorder}", p.name);
             }
         }
+    }
+
+    #[test]
+    fn observed_order_is_three_with_explicit_time() {
+        // y' = -2y + sin 3t: the explicit time enters at the stage times
+        // t + α_i h (the f_t term does not show in the order: a W-method
+        // keeps it with any matrix, the augmented one [J f_t; 0 0] too).
+        struct Forcing;
+        impl OdeSystem for Forcing {
+            fn dim(&self) -> usize {
+                1
+            }
+            fn rhs(&mut self, t: f64, y: &[f64], d: &mut [f64]) -> Result<(), super::super::RhsError> {
+                d[0] = -2.0 * y[0] + (3.0 * t).sin();
+                Ok(())
+            }
+        }
+        // y = A e^{-2t} + (2 sin 3t - 3 cos 3t) / 13, y(0) = 1.
+        let exact = |t: f64| vec![(16.0 / 13.0) * (-2.0 * t).exp() + (2.0 * (3.0 * t).sin() - 3.0 * (3.0 * t).cos()) / 13.0];
+        let (e1, d1) = fixed_steps(&mut Forcing, &[1.0], 2.0, &exact, 1, 20);
+        let (e2, d2) = fixed_steps(&mut Forcing, &[1.0], 2.0, &exact, 1, 40);
+        let order = (e1 / e2).log2();
+        assert!((order - 3.0).abs() < 0.3, "order {order} ({e1:e} {e2:e})");
+        assert!((d1 / d2).log2() > 2.7, "dense order {}", (d1 / d2).log2());
+        assert!(e2 < 1e-5, "{e2:e}");
     }
 
     #[test]
@@ -1097,6 +1134,8 @@ mod tests {
         assert!(s.jacobian_evals >= s.steps / 4, "{s:?}");
         assert!(s.jacobian_evals <= s.steps / 4 + s.rejected + 1, "{s:?}");
         assert!((y[0] - 20f64.cos()).abs() < 1e-6);
+        // One factorisation per attempt.
+        assert_eq!(s.lu_decompositions, s.steps + s.rejected, "{s:?}");
         // Each FD Jacobian costs n + 1 (f_t) evaluations; each step 4; hinit 1; start 1.
         assert_eq!(
             s.rhs_evals,
@@ -1248,5 +1287,69 @@ mod tests {
             matches!(e, IntegrationError::NonFinite { t, index: 2, quantity: Quantity::Derivative } if t == 0.5),
             "{e:?}"
         );
+    }
+
+    #[test]
+    fn one_step_is_the_textbook_rosenbrock_formula() {
+        // The integrator runs the transformed coefficients (Hairer–Wanner
+        // IV.7.25: A, C, m); here one step in the textbook form IV.7.4',
+        //   (I − hγJ) k_i = h f(t0 + α_i h, y0 + Σ α_ij k_j)
+        //                   + γ_i h² f_t + hJ Σ γ_ij k_j,   y1 = y0 + Σ b_i k_i,
+        // with J and f_t exact, on the nonlinear forced system (on a linear
+        // problem with constant J the f_t term cancels from y1, and as a
+        // W-method the order never sees it: the step's value does).
+        struct ForcedExactJacobian;
+        impl OdeSystem for ForcedExactJacobian {
+            fn dim(&self) -> usize {
+                2
+            }
+            fn rhs(&mut self, t: f64, y: &[f64], d: &mut [f64]) -> Result<(), super::super::RhsError> {
+                Forced.rhs(t, y, d)
+            }
+            fn jacobian(&mut self, t: f64, y: &[f64], jac: &mut [f64]) -> Result<bool, super::super::RhsError> {
+                jac.copy_from_slice(&Forced::jacobian(t, y));
+                Ok(true)
+            }
+        }
+        let f = |t: f64, y: [f64; 2]| {
+            let mut d = [0.0; 2];
+            Forced.rhs(t, &y, &mut d).unwrap();
+            d
+        };
+        let (t0, y0) = (0.4, [0.7, -1.3]);
+        let (jac, ft) = (Forced::jacobian(t0, &y0), Forced::time_derivative(t0, &y0));
+        let jv = |v: [f64; 2]| [jac[0] * v[0] + jac[1] * v[1], jac[2] * v[0] + jac[3] * v[1]];
+        for h in [0.2, -0.1] {
+            // I − hγJ by Cramer's rule.
+            let m = [1.0 - h * GAMMA * jac[0], -h * GAMMA * jac[1], -h * GAMMA * jac[2], 1.0 - h * GAMMA * jac[3]];
+            let det = m[0] * m[3] - m[1] * m[2];
+            let solve = |r: [f64; 2]| [(m[3] * r[0] - m[1] * r[1]) / det, (m[0] * r[1] - m[2] * r[0]) / det];
+            let mut k = [[0.0; 2]; S];
+            for i in 0..S {
+                let alpha_i: f64 = ALPHA[i].iter().sum();
+                let gamma_i: f64 = GAMMA_IJ[i][..=i].iter().sum();
+                let mut yi = y0;
+                let mut coupling = [0.0; 2];
+                for j in 0..i {
+                    for c in 0..2 {
+                        yi[c] += ALPHA[i][j] * k[j][c];
+                        coupling[c] += GAMMA_IJ[i][j] * k[j][c];
+                    }
+                }
+                let (fi, jc) = (f(t0 + alpha_i * h, yi), jv(coupling));
+                k[i] = solve([0, 1].map(|c| h * fi[c] + gamma_i * h * h * ft[c] + h * jc[c]));
+            }
+            let y1 = [0, 1].map(|c| y0[c] + (0..S).map(|i| B[i] * k[i][c]).sum::<f64>());
+            let mut r = Ros34Pw2::new(2, Ros34Pw2Options::default());
+            r.start(&mut ForcedExactJacobian, t0, &y0, t0 + 10.0 * h).unwrap();
+            r.update_jacobian(&mut ForcedExactJacobian).unwrap();
+            let Attempt::Done(_) = r.attempt(&mut ForcedExactJacobian, h).unwrap() else {
+                panic!()
+            };
+            // f_t is a forward difference (~1e-8 relative): ~1e-10 here.
+            for c in 0..2 {
+                assert!((r.ynew[c] - y1[c]).abs() < 1e-9, "h {h}: y[{c}] {} vs {}", r.ynew[c], y1[c]);
+            }
+        }
     }
 }
