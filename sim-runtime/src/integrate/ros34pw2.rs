@@ -530,6 +530,16 @@ impl Ros34Pw2 {
     }
 }
 
+/// Gustafsson's predictive step-size factor (`h_new = h / fac`), as in
+/// Hairer's RODAS: from this step's error `err` and the previous accepted
+/// step's size `h_acc` and error `err_acc`,
+/// `fac = (h_acc / h) (err² / err_acc)^(1/3) / safe`, clamped to
+/// `[1/facmax, 1/facmin] = [facc2, facc1]`.
+fn gustafsson_factor(h: f64, err: f64, h_acc: f64, err_acc: f64, safe: f64, facc1: f64, facc2: f64) -> f64 {
+    let fac = (h_acc / h) * (err * err / err_acc).cbrt() / safe;
+    facc2.max(facc1.min(fac))
+}
+
 impl Integrator for Ros34Pw2 {
     fn dim(&self) -> usize {
         self.n
@@ -628,9 +638,7 @@ impl Integrator for Ros34Pw2 {
                 }
                 if self.opts.predictive {
                     if self.naccept > 0 {
-                        let facgus = (self.hacc / h) * (err * err / self.erracc).cbrt() / safe;
-                        let facgus = facc2.max(facc1.min(facgus));
-                        fac = fac.max(facgus);
+                        fac = fac.max(gustafsson_factor(h, err, self.hacc, self.erracc, safe, facc1, facc2));
                         hnew = h / fac;
                     }
                     self.hacc = h;
@@ -1168,11 +1176,12 @@ mod tests {
             (-10.0, 0.1, None, -0.1),
             (10.0, -0.1, None, 0.1),
             (10.0, 0.1, Some(0.05), 0.05),
+            (10.0, 0.0, None, expect), // zero: the heuristic
         ] {
             let opts = Ros34Pw2Options { initial_step: Some(h0), max_step: hmax, ..opts };
             let mut r = Ros34Pw2::new(1, opts);
             r.start(&mut Decay, 0.0, &[1.0], t_end).unwrap();
-            assert_eq!(r.step_size(), expect, "h0 {h0}, t_end {t_end}, hmax {hmax:?}");
+            assert!((r.step_size() - expect).abs() < 1e-15, "h0 {h0}, t_end {t_end}, hmax {hmax:?}: {}", r.step_size());
         }
     }
 
@@ -1351,5 +1360,85 @@ mod tests {
                 assert!((r.ynew[c] - y1[c]).abs() < 1e-9, "h {h}: y[{c}] {} vs {}", r.ynew[c], y1[c]);
             }
         }
+    }
+
+    #[test]
+    fn predictive_controller() {
+        // (0.08 / 0.1) (0.5² / 0.8)^(1/3) / 0.9, inside the clamp.
+        let fac = gustafsson_factor(0.1, 0.5, 0.08, 0.8, 0.9, 5.0, 1.0 / 6.0);
+        let expect = 0.8 * (0.3125f64).cbrt() / 0.9;
+        assert!((fac - expect).abs() < 1e-15, "{fac} vs {expect}");
+        assert_eq!(gustafsson_factor(0.1, 0.5, 8.0, 0.8, 0.9, 5.0, 1.0 / 6.0), 5.0);
+        assert_eq!(gustafsson_factor(0.1, 1e-6, 0.08, 0.8, 0.9, 5.0, 1.0 / 6.0), 1.0 / 6.0);
+        // In use it changes the steps: on van der Pol (μ = 10) it avoids
+        // rejections that the standard controller makes.
+        let run = |predictive: bool| {
+            let opts = Ros34Pw2Options { predictive, rtol: 1e-6, atol: 1e-6, ..Default::default() };
+            let mut r = Ros34Pw2::new(2, opts);
+            let mut y = [2.0, 0.0];
+            r.solve(&mut VanDerPol { mu: 10.0 }, 0.0, &mut y, 20.0, &mut [], &mut NoObserver).unwrap();
+            r.stats()
+        };
+        let (with, without) = (run(true), run(false));
+        assert!(with.rejected < without.rejected, "{with:?} vs {without:?}");
+    }
+
+    #[test]
+    fn a_singular_iteration_matrix_halves_the_step() {
+        // y' = λy with λ = 1 / (h0 γ): W = I/(h0 γ) − J is exactly zero at
+        // the first step size.
+        struct Resonant;
+        impl OdeSystem for Resonant {
+            fn dim(&self) -> usize {
+                1
+            }
+            fn rhs(&mut self, _t: f64, y: &[f64], d: &mut [f64]) -> Result<(), super::super::RhsError> {
+                d[0] = y[0] / (0.1 * GAMMA);
+                Ok(())
+            }
+            fn jacobian(&mut self, _t: f64, _y: &[f64], jac: &mut [f64]) -> Result<bool, super::super::RhsError> {
+                jac[0] = 1.0 / (0.1 * GAMMA);
+                Ok(true)
+            }
+        }
+        let opts = Ros34Pw2Options { initial_step: Some(0.1), rtol: 1.0, atol: 1.0, ..Default::default() };
+        let mut r = Ros34Pw2::new(1, opts);
+        r.start(&mut Resonant, 0.0, &[1.0], 1.0).unwrap();
+        r.step(&mut Resonant).unwrap();
+        let s = r.stats();
+        assert_eq!((s.rejected, s.steps, s.lu_decompositions), (1, 1, 2), "{s:?}");
+        assert_eq!(r.t(), 0.05);
+    }
+
+    #[test]
+    fn warm_restart_keeps_the_jacobian_and_the_step() {
+        for warm_restart in [false, true] {
+            let opts = Ros34Pw2Options { warm_restart, ..Default::default() };
+            let mut r = Ros34Pw2::new(2, opts);
+            let mut y = [1.0, 0.0];
+            r.solve(&mut Oscillator, 0.0, &mut y, 1.0, &mut [], &mut NoObserver).unwrap();
+            let (before, h_before) = (r.stats(), r.step_size());
+            r.start(&mut Oscillator, 1.0, &y, 2.0).unwrap();
+            let after_start = r.stats();
+            r.step(&mut Oscillator).unwrap();
+            let after = r.stats();
+            if warm_restart {
+                let h = r.t() - 1.0;
+                assert!((h - h_before).abs() < 1e-15, "the last proposed step: {h} vs {h_before}");
+                assert_eq!(after.jacobian_evals, before.jacobian_evals, "no new Jacobian");
+                assert_eq!(after_start.rhs_evals, before.rhs_evals + 1, "f(t0) only, no first-step probe");
+            } else {
+                assert_eq!(after.jacobian_evals, before.jacobian_evals + 1);
+                assert_eq!(after_start.rhs_evals, before.rhs_evals + 2, "f(t0) and the first-step probe");
+            }
+        }
+        // A restart after the integrator reached its end (h = 0 for a
+        // zero-length interval) cannot reuse a step: it estimates one.
+        let mut r = Ros34Pw2::new(1, Ros34Pw2Options { warm_restart: true, ..Default::default() });
+        r.start(&mut Decay, 0.0, &[1.0], 0.0).unwrap();
+        let before = r.stats();
+        r.start(&mut Decay, 0.0, &[1.0], 1.0).unwrap();
+        assert_eq!(r.stats().rhs_evals, before.rhs_evals + 2);
+        assert!(r.step_size() > 0.0);
     }
 }
