@@ -283,7 +283,9 @@ pub struct Ros34Pw2 {
     h: f64,
     h_last: f64,
     ctl: StepControl,
-    naccept: usize,
+    /// Whether a step was accepted since the start: Gustafsson's
+    /// controller needs the previous accepted step.
+    accepted_before: bool,
     hacc: f64,
     erracc: f64,
     jac_valid: bool,
@@ -327,7 +329,7 @@ impl Ros34Pw2 {
             h: 0.0,
             h_last: 0.0,
             ctl: StepControl::default(),
-            naccept: 0,
+            accepted_before: false,
             hacc: 0.0,
             erracc: 0.0,
             jac_valid: false,
@@ -530,6 +532,13 @@ impl Ros34Pw2 {
     }
 }
 
+/// Whether a rejected step (error norm `err`) asks for a fresh Jacobian:
+/// a first rejection by a small margin is the step-size controller's doing,
+/// not the matrix's; a second rejection in a row, or a large error, is.
+fn wants_fresh_jacobian(rejected_before: bool, err: f64) -> bool {
+    rejected_before || err > REFRESH_ERROR
+}
+
 /// Gustafsson's predictive step-size factor (`h_new = h / fac`), as in
 /// Hairer's RODAS: from this step's error `err` and the previous accepted
 /// step's size `h_acc` and error `err_acc`,
@@ -563,7 +572,7 @@ impl Integrator for Ros34Pw2 {
         self.t_end = t_end;
         self.h_last = 0.0;
         self.ctl.start(t0, t_end, self.opts.max_step);
-        self.naccept = 0;
+        self.accepted_before = false;
         self.hacc = 0.0;
         self.erracc = 0.0;
         let warm = self.opts.warm_restart && self.jac_valid && self.h.is_finite() && self.h != 0.0;
@@ -637,23 +646,20 @@ impl Integrator for Ros34Pw2 {
                     continue;
                 }
                 if self.opts.predictive {
-                    if self.naccept > 0 {
+                    if self.accepted_before {
                         fac = fac.max(gustafsson_factor(h, err, self.hacc, self.erracc, safe, facc1, facc2));
                         hnew = h / fac;
                     }
                     self.hacc = h;
                     self.erracc = err.max(1.0e-2);
                 }
-                self.naccept += 1;
+                self.accepted_before = true;
                 self.ctl.clear_nonfinite();
                 self.h = self.ctl.next_step(h, hnew);
                 return Ok(());
             }
             self.stats.rejected += 1;
-            // A first rejection by a small margin is the step-size
-            // controller's doing, not the matrix's: only a second one in a
-            // row, or a large error, asks for a fresh Jacobian.
-            self.jac_refresh = self.ctl.reject || err > REFRESH_ERROR;
+            self.jac_refresh = wants_fresh_jacobian(self.ctl.reject, err);
             self.ctl.reject = true;
             self.h = hnew;
         }
@@ -1440,5 +1446,14 @@ mod tests {
         r.start(&mut Decay, 0.0, &[1.0], 1.0).unwrap();
         assert_eq!(r.stats().rhs_evals, before.rhs_evals + 2);
         assert!(r.step_size() > 0.0);
+    }
+
+    #[test]
+    fn which_rejections_refresh_the_jacobian() {
+        assert!(!wants_fresh_jacobian(false, 1.5));
+        assert!(!wants_fresh_jacobian(false, REFRESH_ERROR));
+        assert!(wants_fresh_jacobian(false, REFRESH_ERROR * 1.001));
+        assert!(wants_fresh_jacobian(true, 1.5));
+        assert!(wants_fresh_jacobian(true, 1e3));
     }
 }
