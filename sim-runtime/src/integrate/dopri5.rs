@@ -436,10 +436,6 @@ impl Integrator for DormandPrince54 {
         self.t_prev
     }
 
-    fn t_end(&self) -> f64 {
-        self.t_end
-    }
-
     fn dense_output(&self, t: f64, out: &mut [f64]) {
         if self.h_last == 0.0 {
             for (o, y) in out.iter_mut().zip(&self.y) {

@@ -945,4 +945,59 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn each_integrator_continues_from_the_projected_state() {
+        // The oscillator kept on its invariant circle x² + v² = 1 after
+        // every step; at loose tolerances the integrators alone drift off
+        // it (ROS34PW2 damps, Dormand–Prince and Kutta–Merson too).
+        struct Circle {
+            projections: usize,
+        }
+        impl OdeSystem for Circle {
+            fn dim(&self) -> usize {
+                2
+            }
+            fn rhs(&mut self, _t: f64, y: &[f64], d: &mut [f64]) -> Result<(), RhsError> {
+                d[0] = y[1];
+                d[1] = -y[0];
+                Ok(())
+            }
+            fn projects(&self) -> bool {
+                true
+            }
+            fn project(&mut self, _t: f64, y: &mut [f64]) -> Result<bool, RhsError> {
+                let r = y[0].hypot(y[1]);
+                y[0] /= r;
+                y[1] /= r;
+                self.projections += 1;
+                Ok(r != 1.0)
+            }
+        }
+        fn check<I: Integrator>(integ: &mut I, name: &str) {
+            for projected in [false, true] {
+                let mut sys = Circle { projections: 0 };
+                let mut y = [1.0, 0.0];
+                let mut worst: f64 = 0.0;
+                let mut obs = |_t: f64, y: &[f64]| worst = worst.max((y[0].hypot(y[1]) - 1.0).abs());
+                if projected {
+                    solve(integ, &mut sys, 0.0, &mut y, 50.0, &mut [], &mut obs).unwrap();
+                    assert!(worst < 1e-15, "{name}: off the circle by {worst:e}");
+                    assert!(sys.projections > 10, "{name}");
+                    let r = y[0].hypot(y[1]);
+                    assert!((r - 1.0).abs() < 1e-15, "{name}: {r}");
+                    // Projection fixes the radius, not the phase.
+                    assert!((y[0] - 50f64.cos()).abs() < 0.1, "{name}: {y:?}");
+                } else {
+                    // The same equations without projecting.
+                    solve(integ, &mut Osc, 0.0, &mut y, 50.0, &mut [], &mut obs).unwrap();
+                    assert!(worst > 1e-6, "{name}: drift {worst:e} too small to tell");
+                }
+            }
+        }
+        let loose = DormandPrinceOptions { rtol: 1e-4, atol: 1e-4, ..Default::default() };
+        check(&mut DormandPrince54::new(2, loose), "dopri5");
+        check(&mut Ros34Pw2::new(2, Ros34Pw2Options { rtol: 1e-4, atol: 1e-4, ..Default::default() }), "ros34pw2");
+        check(&mut KuttaMerson::new(2, 0.5, 1e-2, 1e-2), "kutta-merson");
+    }
 }

@@ -51,9 +51,6 @@ pub trait Integrator {
     /// [`Integrator::start`]).
     fn t_prev(&self) -> f64;
 
-    /// The end time given to [`Integrator::start`].
-    fn t_end(&self) -> f64;
-
     /// Evaluates the dense output of the last accepted step at `t` (meant
     /// for `t` in `[t_prev(), t()]`; outside it the interpolant is
     /// extrapolated) into `out`, which should have length [`Integrator::dim`]

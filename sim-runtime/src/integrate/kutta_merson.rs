@@ -599,10 +599,6 @@ impl Integrator for KuttaMerson {
         self.dense_t0
     }
 
-    fn t_end(&self) -> f64 {
-        self.t_end
-    }
-
     fn dense_output(&self, t: f64, out: &mut [f64]) {
         let h = self.t - self.dense_t0;
         hermite(

@@ -677,10 +677,6 @@ impl Integrator for Ros34Pw2 {
         self.t_prev
     }
 
-    fn t_end(&self) -> f64 {
-        self.t_end
-    }
-
     fn dense_output(&self, t: f64, out: &mut [f64]) {
         hermite(
             self.t_prev,
