@@ -303,12 +303,11 @@ fn eval_event<S: OdeSystem + ?Sized>(
 /// regula falsi, halving the retained end's value when the same end is kept
 /// twice in a row; a trial point closer than `tol/2` to an end is moved to
 /// `tol/2` inside, so that the last iterate steps over the root; a bisection
-/// is forced when the bracket has not halved in three iterations (at most
-/// four evaluations per halving, e.g. at a multiple zero), or when the
-/// trial point rounds onto an end (a `tol` below the spacing of doubles,
-/// where the search ends at adjacent doubles). Returns
-/// the end of the final bracket on the `gb` side, which is within `tol` of
-/// the zero.
+/// is forced when the bracket has not halved in three iterations (at worst
+/// about four evaluations per halving, at a multiple zero or a kink), or
+/// when the trial point rounds onto an end (a `tol` below the spacing of
+/// doubles, where the search ends at adjacent doubles). Returns the end of
+/// the final bracket on the `gb` side, which is within `tol` of the zero.
 fn locate_root<E>(
     ta: f64,
     ga: f64,
@@ -811,8 +810,8 @@ mod tests {
     }
 
     /// Test functions on [0, 1] with their zeros: linear, smooth simple
-    /// zeros of different curvature, a steep one, and a triple zero (where
-    /// plain regula falsi keeps one end for ever).
+    /// zeros of different curvature, a steep one, a triple zero (where
+    /// plain regula falsi keeps one end for ever) and a kink.
     fn root_cases() -> Vec<(&'static str, Box<dyn Fn(f64) -> f64>, f64)> {
         vec![
             ("linear", Box::new(|t| 3.0 * (t - 0.3)), 0.3),
@@ -822,6 +821,10 @@ mod tests {
             ("power10", Box::new(|t: f64| t.powi(10) - 0.5), 0.5f64.powf(0.1)),
             ("steep", Box::new(|t: f64| (50.0 * (t - 0.7)).tanh()), 0.7),
             ("triple", Box::new(|t: f64| (t - 0.2).powi(3)), 0.2),
+            // A kink, slopes 1 and 1e10: Illinois alone halves the far
+            // end's value ~33 times per step across and stops at its cap
+            // 1e-9 away; the forced bisection gets it.
+            ("kink", Box::new(|t: f64| if t < 0.3 { t - 0.3 } else { 1e10 * (t - 0.3) }), 0.3),
         ]
     }
 
@@ -858,9 +861,10 @@ mod tests {
                 let (_, calls) = root_of(ta, tb, tol, &*f);
                 // A simple zero: regula falsi with the Illinois correction
                 // is superlinear, a fraction of bisection's 40 evaluations.
-                // The triple zero: the forced bisection halves the bracket
-                // at least every fourth evaluation.
-                let bound = if name == "triple" { 4 * bisect + 2 } else { 15 };
+                // The triple zero and the kink: the forced bisection halves
+                // the bracket at least every fourth evaluation (126 and 164
+                // evaluations here).
+                let bound = if matches!(name, "triple" | "kink") { 4 * (bisect + 2) } else { 15 };
                 assert!(calls <= bound, "{name} on [{ta}, {tb}]: {calls} evaluations > {bound}");
             }
         }
