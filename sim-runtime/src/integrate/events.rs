@@ -962,10 +962,8 @@ mod tests {
             fn dim(&self) -> usize {
                 2
             }
-            fn rhs(&mut self, _t: f64, y: &[f64], d: &mut [f64]) -> Result<(), RhsError> {
-                d[0] = y[1];
-                d[1] = -y[0];
-                Ok(())
+            fn rhs(&mut self, t: f64, y: &[f64], d: &mut [f64]) -> Result<(), RhsError> {
+                Osc.rhs(t, y, d)
             }
             fn projects(&self) -> bool {
                 true
