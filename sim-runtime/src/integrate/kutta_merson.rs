@@ -11,7 +11,6 @@
 //! [`KuttaMerson`]. The type also implements [`Integrator`] so that the
 //! common event driver can run it, with a cubic Hermite dense output.
 
-use super::events::Observer;
 use super::hermite::hermite;
 use super::integrator::Integrator;
 use super::system::{IntegrationError, OdeSystem, Stats, check_dims, check_state, check_times, eval_rhs};
@@ -58,8 +57,9 @@ pub enum KuttaMode {
 ///
 /// * `HC` (the current step) and `NUMCUTS` (starting at 20) are `SAVE`d
 ///   variables: they persist across calls — and across restarts of
-///   [`Integrator::start`] — until [`KuttaMerson::reset`]. `HC = 0`
-///   initially, so the first call starts with `HC = INTEGSTP`.
+///   [`Integrator::start`], so across events and across separate
+///   [`Integrator::solve`] runs — for the lifetime of the integrator.
+///   `HC = 0` initially, so the first call starts with `HC = INTEGSTP`.
 /// * On failure the step is halved (`HC = H/2`, `NUMCUTS −= 1`) and retried
 ///   from the same state; when `NUMCUTS` becomes negative the call fails
 ///   with [`IntegrationError::TooManyHalvings`]: the 21st net halving
@@ -82,16 +82,18 @@ pub enum KuttaMode {
 ///
 /// The right-hand-side arguments (times `TT − 2.0·H3`, `TT − H2`, `TT`, stage
 /// states) are computed with the same floating-point operations in the same
-/// order as the Fortran, so [`KuttaMerson::advance`] reproduces the step
-/// sequence bit for bit (given an IEEE double-precision Fortran build without
-/// fused multiply–add contraction).
+/// order as the Fortran, so a run reproduces the original's step sequence
+/// and its sequence of right-hand-side calls bit for bit (given an IEEE
+/// double-precision Fortran build without fused multiply–add contraction).
 ///
-/// # Use through [`Integrator`] / [`crate::integrate::solve`]
+/// # Calls and print intervals
 ///
-/// Each [`Integrator::step`] returns after one accepted internal step, and a
-/// new KUTTA call (print interval) starts automatically when the previous
-/// one has finished. Differences from calling [`KuttaMerson::advance`]
-/// repeatedly, all confined to the call structure:
+/// The type is driven through [`Integrator`] (usually
+/// [`Integrator::solve`]). Each [`Integrator::step`] returns after one
+/// accepted internal step, and a new KUTTA call (print interval) starts
+/// automatically when the previous one has finished. Against Autolev's main
+/// program, which calls KUTTA once per print interval, the differences are
+/// confined to the call structure:
 ///
 /// * the print intervals start at `t0` (and, after an event restart, at the
 ///   event time) and have length `|INTEGSTP|` in the direction of `t_end`;
@@ -166,7 +168,7 @@ impl KuttaMerson {
     /// step) `integstp` and the absolute/relative error bounds `abserr`,
     /// `relerr` of the original. Mode [`KuttaMode::ReuseBoundaryDerivative`]
     /// (`COM = 1`), `HC = 0`, `NUMCUTS = 20`, at most 1 000 000 step attempts
-    /// per call (or per [`Integrator::start`]).
+    /// per [`Integrator::start`].
     pub fn new(n: usize, integstp: f64, abserr: f64, relerr: f64) -> Self {
         let v = || vec![0.0; n];
         Self {
@@ -206,31 +208,13 @@ impl KuttaMerson {
         self
     }
 
-    /// Sets the maximum number of step attempts per call / per start.
+    /// Sets the maximum number of step attempts (accepted and rejected) per
+    /// [`Integrator::start`]; one more fails with
+    /// [`IntegrationError::TooManySteps`]. Not in the original, whose only
+    /// limit is `NUMCUTS`.
     pub fn with_max_steps(mut self, max_steps: usize) -> Self {
         self.max_steps = max_steps;
         self
-    }
-
-    /// The `COM` mode.
-    pub fn mode(&self) -> KuttaMode {
-        self.mode
-    }
-
-    /// The print interval `INTEGSTP`.
-    pub fn integstp(&self) -> f64 {
-        self.integstp
-    }
-
-    /// Changes the print interval `INTEGSTP` (like passing another value to
-    /// the next KUTTA call; `HC` is not changed).
-    pub fn set_integstp(&mut self, integstp: f64) {
-        self.integstp = integstp;
-    }
-
-    /// The error bounds `(ABSERR, RELERR)`.
-    pub fn tolerances(&self) -> (f64, f64) {
-        (self.abserr, self.relerr)
     }
 
     /// The persistent step size `HC`.
@@ -243,136 +227,11 @@ impl KuttaMerson {
         self.numcuts
     }
 
-    /// Restores the program-start values `HC = 0`, `NUMCUTS = 20` (the
-    /// Fortran `DATA` statement) and abandons any unfinished call.
-    pub fn reset(&mut self) {
-        self.hc = 0.0;
-        self.numcuts = 20;
-        self.in_call = false;
-    }
-
-    /// The `NUMY = 0` call of KUTTA: sets `HC = INTEGSTP` (`NUMCUTS` is not
-    /// touched, as in the original).
-    pub fn reset_step(&mut self) {
-        self.hc = self.integstp;
-    }
-
-    /// The `COM = 0` call of KUTTA: evaluates `f(t, y)` once (Autolev's
-    /// initialisation call, `CALL EQNS(T, Y, F0, 1)`). It has no effect on
-    /// the integration, since every integration call re-evaluates the
-    /// derivative at its start; it exists to reproduce the original's
-    /// sequence of right-hand-side calls.
-    pub fn initialize<S: OdeSystem + ?Sized>(
-        &mut self,
-        sys: &mut S,
-        t: f64,
-        y: &[f64],
-    ) -> Result<(), IntegrationError> {
-        check_dims(self.n, sys, y)?;
-        eval_rhs(sys, t, y, &mut self.f0, &mut self.stats)
-    }
-
-    /// One integration call of KUTTA (`COM = 1` or `2` per [`KuttaMode`]):
-    /// advances `(t, y)` by exactly one print interval `INTEGSTP`, with the
-    /// persistent `HC`/`NUMCUTS` logic. On success `t` is `T + INTEGSTP`.
-    ///
-    /// On failure `t` and `y` are left as the original leaves `T` and `Y`:
-    /// for [`IntegrationError::StepSizeUnderflow`] `t` is the end time of
-    /// the step that could not be taken (`T = TT`), for
-    /// [`IntegrationError::TooManyHalvings`] the time of `y`; for the other
-    /// errors (not present in the original) the time of `y`, the last
-    /// accepted state.
-    pub fn advance<S: OdeSystem + ?Sized>(
-        &mut self,
-        sys: &mut S,
-        t: &mut f64,
-        y: &mut [f64],
-    ) -> Result<(), IntegrationError> {
-        check_dims(self.n, sys, y)?;
-        if !t.is_finite() {
-            return Err(IntegrationError::InvalidArgument("t must be finite"));
-        }
-        check_state(*t, y)?;
-        self.attempts = 0;
-        self.begin_call(*t, self.integstp, None)?;
-        *t = self.tfinal;
-        loop {
-            match self.kutta_step(sys, y) {
-                Ok(true) => return Ok(()),
-                Ok(false) => {}
-                Err(e) => {
-                    *t = match e {
-                        IntegrationError::StepSizeUnderflow { t, .. }
-                        | IntegrationError::TooManyHalvings { t, .. } => t,
-                        _ => self.t,
-                    };
-                    return Err(e);
-                }
-            }
-        }
-    }
-
-    /// The Autolev main-program loop: the `COM = 0` initialisation call,
-    /// then KUTTA calls of one print interval each until
-    /// `t + 0.01·INTEGSTP >= t_final` (for forward integration; mirrored for
-    /// backward), exactly as Autolev's generated program decides to stop. The
-    /// observer sees the initial state and the state after every call (the
-    /// print points). The final `t` may therefore differ from `t_final` when
-    /// `t_final − t0` is not a multiple of `INTEGSTP`.
-    pub fn integrate_to<S, O>(
-        &mut self,
-        sys: &mut S,
-        t: &mut f64,
-        y: &mut [f64],
-        t_final: f64,
-        observer: &mut O,
-    ) -> Result<(), IntegrationError>
-    where
-        S: OdeSystem + ?Sized,
-        O: Observer + ?Sized,
-    {
-        if !t_final.is_finite() || !t.is_finite() {
-            return Err(IntegrationError::InvalidArgument("times must be finite"));
-        }
-        let forward = t_final >= *t;
-        if self.integstp == 0.0
-            || !self.integstp.is_finite()
-            || (forward && self.integstp < 0.0 && t_final != *t)
-            || (!forward && self.integstp > 0.0)
-        {
-            return Err(IntegrationError::InvalidArgument(
-                "INTEGSTP must be non-zero and point from t towards t_final",
-            ));
-        }
-        self.initialize(sys, *t, y)?;
-        loop {
-            observer.on_step(*t, y);
-            let done = if forward {
-                *t + 0.01 * self.integstp >= t_final
-            } else {
-                *t + 0.01 * self.integstp <= t_final
-            };
-            if done {
-                return Ok(());
-            }
-            self.advance(sys, t, y)?;
-        }
-    }
-
-    /// Starts a KUTTA call at `t`: the entry code of the subroutine.
-    /// `tfinal_override` is used by the [`Integrator`] driver only.
-    fn begin_call(
-        &mut self,
-        t: f64,
-        integstp: f64,
-        tfinal_override: Option<f64>,
-    ) -> Result<(), IntegrationError> {
-        if integstp == 0.0 || !integstp.is_finite() {
-            // IF(INTEGSTP .EQ. 0) RETURN 1
-            return Err(IntegrationError::InvalidArgument(
-                "INTEGSTP must be non-zero and finite",
-            ));
-        }
+    /// Starts a KUTTA call at `t` with the print interval `integstp` (signed
+    /// in the direction of integration) ending at `tfinal`: the entry code
+    /// of the subroutine. `tfinal` is `t + integstp` except on the last,
+    /// shortened interval.
+    fn begin_call(&mut self, t: f64, integstp: f64, tfinal: f64) {
         if self.hc * integstp < 0.0 {
             self.hc = -self.hc;
         }
@@ -381,19 +240,15 @@ impl KuttaMerson {
         }
         self.h = self.hc;
         self.tt = t + self.h;
-        self.tfinal = t + integstp;
+        self.tfinal = tfinal;
         self.entry = true;
-        if let Some(tf) = tfinal_override {
-            self.tfinal = tf;
-            let interval = tf - t;
-            if self.hc.abs() >= interval.abs() * (1.0 - LAST_INTERVAL_SLACK) {
-                self.h = interval;
-                self.tt = tf;
-            }
+        let interval = tfinal - t;
+        if self.hc.abs() >= interval.abs() * (1.0 - LAST_INTERVAL_SLACK) {
+            self.h = interval;
+            self.tt = tfinal;
         }
         self.t = t;
         self.in_call = true;
-        Ok(())
     }
 
     /// Runs the body of KUTTA from label 100 until one step is accepted
@@ -573,13 +428,13 @@ impl Integrator for KuttaMerson {
         }
         if !self.in_call {
             let remaining = self.t_end - self.t;
-            let interval = self.integstp.abs().copysign(remaining);
+            let integstp = self.integstp.abs().copysign(remaining);
             let tf = if remaining.abs() <= self.integstp.abs() * (1.0 + LAST_INTERVAL_SLACK) {
                 self.t_end
             } else {
-                self.t + interval
+                self.t + integstp
             };
-            self.begin_call(self.t, interval, Some(tf))?;
+            self.begin_call(self.t, integstp, tf);
         }
         let mut y = std::mem::take(&mut self.y);
         let r = self.kutta_step(sys, &mut y);
@@ -802,9 +657,9 @@ mod tests {
             calls: vec![],
         };
         let mut km = KuttaMerson::new(1, 0.1, 1e-12, 1e-6);
-        let mut t = 0.0;
         let mut y = [1.0];
-        km.advance(&mut sys, &mut t, &mut y).unwrap();
+        km.solve(&mut sys, 0.0, &mut y, 0.1, &mut [], &mut NoObserver).unwrap();
+        let t = km.t();
         let z: f64 = -0.1;
         let y2 = 1.0 + z + z * z / 2.0 + z.powi(3) / 6.0 + z.powi(4) / 24.0 + z.powi(5) / 144.0;
         assert!((y[0] - y2).abs() < 2e-16, "{} vs {y2}", y[0]);
@@ -854,8 +709,7 @@ mod tests {
             let ratio = h.powi(5) / 720.0 / y1;
             for (relerr, halvings) in [(1.05 * ratio, k), (0.95 * ratio, k + 1)] {
                 let mut km = KuttaMerson::new(1, 0.1, 1e-300, relerr);
-                let (mut t, mut y) = (0.0, [1.0]);
-                km.advance(&mut Decay, &mut t, &mut y).unwrap();
+                km.solve(&mut Decay, 0.0, &mut [1.0], 0.1, &mut [], &mut NoObserver).unwrap();
                 let s = km.stats();
                 // For a linear problem the ratio is the same at every step:
                 // once accepted, the step neither halves nor doubles again.
@@ -873,10 +727,9 @@ mod tests {
             (KuttaMode::RecomputeEachStep, 16),
         ] {
             let mut km = KuttaMerson::new(1, 0.1, 1e-15, 1e-9).with_mode(mode);
-            let mut t = 0.0;
             let mut y = [1.0];
-            km.advance(&mut Decay, &mut t, &mut y).unwrap();
-            assert_eq!(t, 0.1);
+            km.solve(&mut Decay, 0.0, &mut y, 0.1, &mut [], &mut NoObserver).unwrap();
+            assert_eq!(km.t(), 0.1);
             assert_eq!(km.hc(), 0.05);
             assert_eq!(km.numcuts(), 19);
             let s = km.stats();
@@ -917,27 +770,6 @@ mod tests {
             assert!(rk.kutta(&mut eq, n, &mut ry, &mut rt, integstp, abserr, relerr, com));
             rpoints.push((rt, ry.clone()));
         }
-        // advance().
-        let mut asys = Recorder {
-            inner: sys.clone(),
-            calls: vec![],
-        };
-        let mut km = KuttaMerson::new(n, integstp, abserr, relerr).with_mode(mode);
-        let mut ay = y0.to_vec();
-        let mut at = 0.0;
-        for (k, (pt, py)) in rpoints.iter().enumerate() {
-            km.advance(&mut asys, &mut at, &mut ay).unwrap();
-            assert_eq!(at.to_bits(), pt.to_bits(), "call {k}");
-            assert_eq!(&ay, py, "call {k}");
-        }
-        assert_eq!(km.hc().to_bits(), rk.hc.to_bits());
-        assert_eq!(km.numcuts(), rk.numcuts);
-        assert_eq!(asys.calls.len(), rsys.calls.len());
-        for (a, b) in asys.calls.iter().zip(&rsys.calls) {
-            assert_eq!(a.0.to_bits(), b.0.to_bits());
-            assert_eq!(a.1, b.1);
-        }
-        assert!(km.stats().rejected > 0, "test should exercise halvings");
         // The Integrator path (binary-exact print grid): same calls and states.
         let mut isys = Recorder {
             inner: sys,
@@ -965,6 +797,9 @@ mod tests {
             assert_eq!(a.0.to_bits(), b.0.to_bits());
             assert_eq!(a.1, b.1);
         }
+        assert_eq!(km.hc().to_bits(), rk.hc.to_bits());
+        assert_eq!(km.numcuts(), rk.numcuts);
+        assert!(km.stats().rejected > 0, "test should exercise halvings");
     }
 
     #[derive(Clone)]
@@ -1015,14 +850,9 @@ mod tests {
     fn fixed(p: &Problem, mode: KuttaMode, nsteps: usize) -> f64 {
         let h = p.t1 / nsteps as f64;
         let mut km = KuttaMerson::new(p.y0.len(), h, 1e30, 0.0).with_mode(mode);
-        let mut sys = p.sys();
-        let mut t = 0.0;
         let mut y = p.y0.clone();
-        for _ in 0..nsteps {
-            km.advance(&mut sys, &mut t, &mut y).unwrap();
-        }
+        km.solve(&mut p.sys(), 0.0, &mut y, p.t1, &mut [], &mut NoObserver).unwrap();
         assert_eq!(km.stats().steps as usize, nsteps);
-        assert!((t - p.t1).abs() < 1e-12);
         max_err(&y, &p.exact(p.t1))
     }
 
@@ -1055,29 +885,6 @@ mod tests {
     }
 
     #[test]
-    fn integrate_to_stops_like_autolev() {
-        let mut km = KuttaMerson::new(1, 0.1, 1e-10, 1e-10);
-        let mut t = 0.0;
-        let mut y = [1.0];
-        let mut prints = vec![];
-        let mut obs = |t: f64, _: &[f64]| prints.push(t);
-        km.integrate_to(&mut Decay, &mut t, &mut y, 1.0, &mut obs)
-            .unwrap();
-        assert_eq!(prints.len(), 11);
-        assert!((t - 1.0).abs() < 1e-12);
-        assert!((y[0] - (-t).exp()).abs() < 1e-9);
-        let mut t = 0.0;
-        let r = KuttaMerson::new(1, 0.1, 1e-10, 1e-10).integrate_to(
-            &mut Decay,
-            &mut t,
-            &mut [1.0],
-            -1.0,
-            &mut NoObserver,
-        );
-        assert!(matches!(r, Err(IntegrationError::InvalidArgument(_))));
-    }
-
-    #[test]
     fn singularity_gives_an_error_not_a_hang() {
         // y' = y², y(0) = 1 blows up at t = 1: the halving budget (NUMCUTS)
         // runs out, or the round-off check fires.
@@ -1085,22 +892,69 @@ mod tests {
         let mut y = [1.0];
         let r = km.solve(&mut Riccati, 0.0, &mut y, 2.0, &mut [], &mut NoObserver);
         match r {
-            Err(IntegrationError::TooManyHalvings { t, .. })
-            | Err(IntegrationError::StepSizeUnderflow { t, .. }) => {
-                assert!(t > 0.9 && t < 1.0, "t = {t}")
+            // The time of the last accepted state, from which no step could be taken.
+            Err(IntegrationError::TooManyHalvings { t, .. }) => {
+                assert!(t > 0.9 && t < 1.0, "t = {t}");
+                assert!((t - km.t()).abs() < 1e-14, "{t} vs {}", km.t());
+            }
+            // The end of the step that could not be taken (`T = TT`, as the original).
+            Err(IntegrationError::StepSizeUnderflow { t, h }) => {
+                assert!(t > 0.9 && t < 1.0, "t = {t}");
+                assert!((t - (km.t() + h)).abs() < 1e-14, "{t} vs {} + {h}", km.t());
             }
             other => panic!("{other:?}"),
         }
-        let mut km = KuttaMerson::new(1, 0.1, 1e-8, 1e-8);
-        let (mut t, mut y) = (0.0, [1.0]);
-        let mut res = Ok(());
-        for _ in 0..30 {
-            res = km.advance(&mut Riccati, &mut t, &mut y);
-            if res.is_err() {
-                break;
-            }
+        assert!(km.numcuts() < 0 || km.hc().abs() < 1e-15, "NUMCUTS {} HC {}", km.numcuts(), km.hc());
+    }
+
+    /// `HC` and `NUMCUTS` are the Fortran's `SAVE`d variables: a second run
+    /// on the same integrator starts with the step the first one ended with.
+    #[test]
+    fn step_size_and_halving_budget_persist_across_runs() {
+        // As in `halving_then_clamped_second_step`: the first call halves once to 0.05.
+        let mut km = KuttaMerson::new(1, 0.1, 1e-15, 1e-9);
+        let mut y = [1.0];
+        km.solve(&mut Decay, 0.0, &mut y, 0.1, &mut [], &mut NoObserver).unwrap();
+        assert_eq!((km.hc(), km.numcuts(), km.stats().rejected), (0.05, 19, 1));
+        km.solve(&mut Decay, 0.1, &mut y, 0.3, &mut [], &mut NoObserver).unwrap();
+        let s = km.stats();
+        assert_eq!((s.steps, s.rejected), (6, 1), "no new halving: the run started with HC = 0.05");
+        assert_eq!((km.hc(), km.numcuts()), (0.05, 19));
+        assert!((y[0] - (-0.3f64).exp()).abs() < 1e-8);
+
+        // Backwards, HC takes the direction's sign and keeps its size: six
+        // steps of -0.05 back to 0, none rejected.
+        km.solve(&mut Decay, 0.3, &mut y, 0.0, &mut [], &mut NoObserver).unwrap();
+        let s = km.stats();
+        assert_eq!((s.steps, s.rejected), (12, 1));
+        assert_eq!((km.hc(), km.numcuts()), (-0.05, 19));
+        assert!((y[0] - 1.0).abs() < 1e-8);
+    }
+
+    /// A run whose length is within `1e-10` relative of a whole number of
+    /// print intervals takes no sliver of a last step, on either side.
+    #[test]
+    fn no_sliver_step_at_the_end() {
+        for t_end in [0.3 - 1e-12, 0.3 + 1e-12, -0.3 + 1e-12, -0.3 - 1e-12] {
+            // Huge ABSERR: no rejections; |2H| <= INTEGSTP caps the step at 0.1.
+            let mut km = KuttaMerson::new(2, 0.1, 1e30, 0.0);
+            let mut y = [1.0, 0.0];
+            km.solve(&mut Oscillator, 0.0, &mut y, t_end, &mut [], &mut NoObserver).unwrap();
+            assert_eq!(km.t(), t_end);
+            assert_eq!((km.stats().steps, km.stats().rejected), (3, 0), "t_end = {t_end}");
         }
-        assert!(res.is_err());
+    }
+
+    #[test]
+    fn step_limit_is_reported_where_it_was_reached() {
+        let mut km = KuttaMerson::new(1, 0.1, 1e30, 0.0).with_max_steps(5);
+        let mut y = [1.0];
+        let r = km.solve(&mut Decay, 0.0, &mut y, 1.0, &mut [], &mut NoObserver);
+        match r {
+            Err(IntegrationError::TooManySteps { t, max_steps: 5 }) => assert!((t - 0.5).abs() < 1e-12, "t = {t}"),
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(km.stats().steps, 5);
     }
 
     #[test]
@@ -1111,10 +965,12 @@ mod tests {
 
     #[test]
     fn zero_interval_is_an_error() {
-        let mut km = KuttaMerson::new(1, 0.0, 1e-8, 1e-8);
-        let mut t = 0.0;
-        let r = km.advance(&mut Decay, &mut t, &mut [1.0]);
-        assert!(matches!(r, Err(IntegrationError::InvalidArgument(_))));
+        for integstp in [0.0, f64::NAN, f64::INFINITY] {
+            let mut km = KuttaMerson::new(1, integstp, 1e-8, 1e-8);
+            let r = km.solve(&mut Decay, 0.0, &mut [1.0], 1.0, &mut [], &mut NoObserver);
+            assert!(matches!(r, Err(IntegrationError::InvalidArgument(_))), "{integstp}: {r:?}");
+            assert_eq!(km.stats().rhs_evals, 0);
+        }
     }
 
     #[test]

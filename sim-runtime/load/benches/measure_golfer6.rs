@@ -3,8 +3,8 @@
 //! fast the cached library's right-hand side is beside the bundled code and
 //! the interpreter (all in this one binary).
 //!
-//! `cargo run --release -p gsim-load --example measure_golfer6` (it compiles
-//! golfer6 into a fresh temporary cache, so it takes a while).
+//! `cargo bench -p gsim-load --bench measure_golfer6` (it compiles golfer6
+//! into a fresh temporary cache, so it takes a while).
 
 use gsim_load::{BackendChoice, LoadOptions, compile_cached, open, open_bundled};
 use gsim_system::Scratch;
