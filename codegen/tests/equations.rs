@@ -1,11 +1,9 @@
 //! The symbolic equations against the independent numeric derivation of
 //! `oracle/mod.rs`, at random states, for every variant of the reference model.
 
-mod oracle;
-
 use codegen::{Equations, VariantTapes};
 use model_dsl::Model;
-use oracle::{Oracle, State};
+use crate::oracle::{Oracle, State};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::path::Path;

@@ -15,8 +15,6 @@
 //! fixed (`GSIM_FUZZ_SEED` overrides it), so a failure is reproducible: it is
 //! printed, minimised, and written to the temporary folder.
 
-mod common;
-
 use model_dsl::{CompileError, Severity, compile_str};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -635,7 +633,7 @@ fn mutants_never_panic_and_errors_are_located() {
 }
 
 /// The valid model the hostile cases below extend or corrupt.
-use common::ONE_BODY as HOSTILE_BASE;
+use crate::common::ONE_BODY as HOSTILE_BASE;
 
 /// A deep expression: nesting of random kinds, sometimes past the limit.
 fn deep_expr(rng: &mut Rng) -> String {

@@ -6,10 +6,8 @@
 use model_dsl::{CompileError, compile_path, compile_str};
 use std::path::{Path, PathBuf};
 
-mod common;
-
 /// A valid model: one body turning about N3, with an input torque.
-use common::ONE_BODY as BASE;
+use crate::common::ONE_BODY as BASE;
 
 /// Runs `f` on a thread with a 2 MiB stack.
 fn small_stack<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> T {

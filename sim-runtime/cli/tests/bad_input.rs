@@ -3,9 +3,7 @@
 //! wrong result, lost results) and checks that it is now a clear error, with
 //! nothing already written lost.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};

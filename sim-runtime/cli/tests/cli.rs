@@ -2,9 +2,7 @@
 //! format, STATE JSON handling, EVAL, SWING and OPT JSON keys (CONTRACT.md),
 //! the files `swing --out` writes, and `optimize --resume`.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::process::Command;
 
 #[test]

@@ -10,9 +10,7 @@
 //! recorded motion, and the energy against its balance with dampers and
 //! torques off.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::path::PathBuf;
 
 /// A folder with the user's model files and the reference model they
