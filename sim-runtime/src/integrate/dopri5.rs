@@ -658,6 +658,173 @@ mod tests {
         assert!(y[0] <= 0.3 + 1e-12);
     }
 
+    /// The counts and accepted points of a run of [`dopcor`].
+    struct Reference {
+        points: Vec<(f64, Vec<f64>)>,
+        rhs_evals: u64,
+        rejected: u64,
+    }
+
+    /// A literal transcription of the core loop of Hairer's DOPRI5 (its
+    /// subroutine DOPCOR with `ITOL = 0`, a given initial step, no stiffness
+    /// detection), goto structure and all, as the reference for the
+    /// step-for-step test. One deviation, the type's: the last step ends on
+    /// `XEND` itself rather than on `X + (XEND − X)`.
+    #[allow(clippy::too_many_arguments)]
+    fn dopcor(
+        f: &mut dyn FnMut(f64, &[f64], &mut [f64]),
+        mut x: f64,
+        y0: &[f64],
+        xend: f64,
+        mut h: f64,
+        hmax: f64,
+        rtol: f64,
+        atol: f64,
+        o: &DormandPrinceOptions,
+    ) -> Reference {
+        let n = y0.len();
+        let mut y = y0.to_vec();
+        let v = || vec![0.0; n];
+        let (mut k1, mut k2, mut k3, mut k4, mut k5, mut k6, mut y1, mut ysti) = (v(), v(), v(), v(), v(), v(), v(), v());
+        let mut facold: f64 = 1e-4;
+        let expo1 = 0.2 - o.beta * 0.75;
+        let facc1 = 1.0 / o.facmin;
+        let facc2 = 1.0 / o.facmax;
+        let posneg = if xend >= x { 1.0 } else { -1.0 };
+        let hmax = hmax.abs();
+        let mut last = false;
+        f(x, &y, &mut k1);
+        let mut r = Reference { points: vec![], rhs_evals: 1, rejected: 0 };
+        let mut reject = false;
+        // 1: basic integration step.
+        loop {
+            assert!(0.1 * h.abs() > x.abs() * f64::EPSILON, "step size underflow");
+            if (x + 1.01 * h - xend) * posneg > 0.0 {
+                h = xend - x;
+                last = true;
+            }
+            for i in 0..n {
+                y1[i] = y[i] + h * A21 * k1[i];
+            }
+            f(x + C2 * h, &y1, &mut k2);
+            for i in 0..n {
+                y1[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i]);
+            }
+            f(x + C3 * h, &y1, &mut k3);
+            for i in 0..n {
+                y1[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
+            }
+            f(x + C4 * h, &y1, &mut k4);
+            for i in 0..n {
+                y1[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
+            }
+            f(x + C5 * h, &y1, &mut k5);
+            for i in 0..n {
+                ysti[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
+            }
+            let xph = x + h;
+            f(xph, &ysti, &mut k6);
+            for i in 0..n {
+                y1[i] = y[i] + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]);
+            }
+            f(xph, &y1, &mut k2);
+            for i in 0..n {
+                k4[i] = (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k2[i]) * h;
+            }
+            r.rhs_evals += 6;
+            let mut err: f64 = 0.0;
+            for i in 0..n {
+                let sk = atol + rtol * y[i].abs().max(y1[i].abs());
+                err += (k4[i] / sk) * (k4[i] / sk);
+            }
+            err = (err / n as f64).sqrt();
+            let fac11 = err.powf(expo1);
+            let fac = fac11 / facold.powf(o.beta);
+            let fac = facc2.max(facc1.min(fac / o.safety));
+            let mut hnew = h / fac;
+            if err <= 1.0 {
+                facold = err.max(1.0e-4);
+                k1.copy_from_slice(&k2);
+                y.copy_from_slice(&y1);
+                x = if last { xend } else { xph };
+                r.points.push((x, y.clone()));
+                if last {
+                    return r;
+                }
+                if hnew.abs() > hmax {
+                    hnew = posneg * hmax;
+                }
+                if reject {
+                    hnew = posneg * hnew.abs().min(h.abs());
+                }
+                reject = false;
+            } else {
+                hnew = h / facc1.min(fac11 / o.safety);
+                reject = true;
+                r.rejected += 1;
+                last = false;
+            }
+            h = hnew;
+        }
+    }
+
+    /// Step for step, bit for bit, the Fortran's sequence: every accepted
+    /// point and the counts, for the default controller and for others
+    /// (classical, tighter bounds, another safety factor), forwards and
+    /// backwards, with the maximum step binding or not.
+    #[test]
+    fn steps_match_the_fortran_transcription_bit_for_bit() {
+        let defaults = DormandPrinceOptions::default();
+        let cases = [
+            ("default", defaults, 0.0, 6.0, 1e-3, None),
+            ("backwards", defaults, 6.0, 0.0, 1e-3, None),
+            ("classical", DormandPrinceOptions { beta: 0.0, ..defaults }, 0.0, 6.0, 1e-3, None),
+            ("bounds", DormandPrinceOptions { facmin: 0.5, facmax: 3.0, safety: 0.8, ..defaults }, 0.0, 6.0, 0.3, None),
+            ("max step", defaults, 0.0, 6.0, 1e-3, Some(0.2)),
+        ];
+        for (name, base, t0, t1, h0, max_step) in cases {
+            let (mut rejections, mut bound) = (0, false);
+            for tol in [1e-4, 1e-8] {
+                let opts = DormandPrinceOptions { rtol: tol, atol: 0.1 * tol, initial_step: Some(h0), max_step, ..base };
+                let mut sys = VanDerPol { mu: 6.0 };
+                let y0 = [2.0, 0.0];
+                let hmax = max_step.unwrap_or(t1 - t0);
+                let reference = dopcor(
+                    &mut |t, y, d| sys.rhs(t, y, d).unwrap(),
+                    t0,
+                    &y0,
+                    t1,
+                    h0.copysign(t1 - t0),
+                    hmax,
+                    opts.rtol,
+                    opts.atol,
+                    &opts,
+                );
+                let mut dp = DormandPrince54::new(2, opts);
+                let mut y = y0;
+                let mut seen = vec![];
+                let mut obs = |t: f64, y: &[f64]| seen.push((t, y.to_vec()));
+                dp.solve(&mut VanDerPol { mu: 6.0 }, t0, &mut y, t1, &mut [], &mut obs).unwrap();
+                // The observer sees the start too.
+                assert_eq!(seen[0].0, t0);
+                let ours = &seen[1..];
+                assert_eq!(ours.len(), reference.points.len(), "{name}, tol {tol}: accepted steps");
+                for (k, ((ta, ya), (tb, yb))) in ours.iter().zip(&reference.points).enumerate() {
+                    assert_eq!(ta.to_bits(), tb.to_bits(), "{name}, tol {tol}: time of step {k}");
+                    assert_eq!(ya, yb, "{name}, tol {tol}: state after step {k}");
+                }
+                let s = dp.stats();
+                assert_eq!((s.rhs_evals, s.rejected), (reference.rhs_evals, reference.rejected), "{name}, tol {tol}");
+                rejections += reference.rejected;
+                if let Some(m) = max_step {
+                    bound |= ours.windows(2).any(|w| ((w[1].0 - w[0].0).abs() - m).abs() < 1e-12);
+                }
+            }
+            assert!(rejections > 0, "{name}: the case should exercise rejections");
+            assert!(bound || max_step.is_none(), "{name}: the maximum step should bind");
+        }
+    }
+
     #[test]
     fn deterministic_and_lands_on_t_end() {
         let run = || {
