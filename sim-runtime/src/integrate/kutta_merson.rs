@@ -68,7 +68,10 @@ pub enum KuttaMode {
 /// * After an accepted step the step is doubled (`NUMCUTS += 1`) when every
 ///   component had `64·ERROR <= TEST` or `64·ERROR <= ABSERR`, provided
 ///   `|2H| <= |INTEGSTP|` and `|TT + 2H| <= |TFINAL|` (a comparison of
-///   absolute times, as in the original).
+///   absolute times, as in the original). A consequence: once halved, `HC`
+///   never climbs back to `INTEGSTP`, since a doubled step of `INTEGSTP`
+///   taken from inside a print interval cannot end by its `TFINAL`; after
+///   the first halving the longest step is `INTEGSTP/2`.
 /// * Each call advances exactly one print interval `INTEGSTP`
 ///   (`TFINAL = T + INTEGSTP`). When the next step would end within
 ///   `0.1 H` of `TFINAL` (or past it), it is stretched or shortened to end on
@@ -822,6 +825,47 @@ mod tests {
             compare_with_reference(Vdp(8.0), &[2.0, 0.0], 0.125, 1e-8, 1e-7, mode, 160);
             compare_with_reference(Vdp(1.0), &[0.5, 0.3], 0.5, 1e-10, 1e-10, mode, 30);
         }
+    }
+
+    /// Where the error falls (here under ABSERR as `y` decays), the step is
+    /// doubled back (`64·ERROR <= ABSERR`) and the halving budget restored,
+    /// but never back to INTEGSTP: the doubled step must end by TFINAL
+    /// (`TT + 2H <= TFINAL`), which a step of INTEGSTP from inside the print
+    /// interval cannot. With ABSERR = 1e-10 the first call halves twice
+    /// (`ERROR = h⁵/720·y`: 1.4e-8 at 0.1, 4.3e-10 at 0.05, 1.4e-11 at
+    /// 0.025); 0.025 doubles to 0.05 once `64·1.4e-11·y <= 1e-10`
+    /// (`y < 0.115`, t ≈ 2.2), and 0.05 stays.
+    #[test]
+    fn step_is_doubled_back_where_the_error_falls_but_not_to_integstp() {
+        compare_with_reference(Decay, &[1.0], 0.1, 1e-10, 0.0, KuttaMode::ReuseBoundaryDerivative, 50);
+        let mut km = KuttaMerson::new(1, 0.1, 1e-10, 0.0);
+        let mut y = [1.0];
+        km.solve(&mut Decay, 0.0, &mut y, 5.0, &mut [], &mut NoObserver).unwrap();
+        assert_eq!((km.hc(), km.numcuts(), km.stats().rejected), (0.05, 19, 2));
+        // The same under RELERR: for y' = -y², y = 1/(1 + t), the relative
+        // local error falls like y⁴, and the step is doubled back.
+        #[derive(Clone)]
+        struct Hyperbolic;
+        impl OdeSystem for Hyperbolic {
+            fn dim(&self) -> usize {
+                1
+            }
+            fn rhs(&mut self, _t: f64, y: &[f64], d: &mut [f64]) -> Result<(), RhsError> {
+                d[0] = -y[0] * y[0];
+                Ok(())
+            }
+        }
+        compare_with_reference(Hyperbolic, &[1.0], 0.4, 1e-300, 1e-9, KuttaMode::ReuseBoundaryDerivative, 50);
+        let mut km = KuttaMerson::new(1, 0.4, 1e-300, 1e-9);
+        let mut y = [1.0];
+        km.solve(&mut Hyperbolic, 0.0, &mut y, 20.0, &mut [], &mut NoObserver).unwrap();
+        let doublings = i64::from(km.numcuts()) - 20 + km.stats().rejected as i64;
+        assert!(doublings > 0, "NUMCUTS {}, {:?}", km.numcuts(), km.stats());
+        assert!((y[0] - 1.0 / 21.0).abs() < 1e-9);
+        // With an error far below ABSERR from the start, the step stays at INTEGSTP.
+        let mut km = KuttaMerson::new(1, 0.1, 1e-6, 0.0);
+        km.solve(&mut Decay, 0.0, &mut [1.0], 5.0, &mut [], &mut NoObserver).unwrap();
+        assert_eq!((km.hc(), km.numcuts(), km.stats().steps, km.stats().rejected), (0.1, 20, 50, 0));
     }
 
     #[test]

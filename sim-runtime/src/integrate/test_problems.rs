@@ -12,6 +12,7 @@ use super::integrator::Integrator;
 use super::system::{IntegrationError, OdeSystem, Quantity, RhsError};
 
 /// y' = -y.
+#[derive(Clone, Copy)]
 pub(crate) struct Decay;
 impl OdeSystem for Decay {
     fn dim(&self) -> usize {
