@@ -102,11 +102,10 @@ pub enum KuttaMode {
 ///   event time) and have length `|INTEGSTP|` in the direction of `t_end`;
 /// * the last interval ends exactly on `t_end`: when at most
 ///   `|INTEGSTP|·(1 + 1e-10)` remains, the call's `TFINAL` is `t_end`;
-/// * at the start of each call, if `|HC| >= |interval|·(1 − 1e-10)` the
-///   first step is exactly the interval (for full intervals with
-///   `HC = INTEGSTP` this is the original's behaviour; it only differs when
-///   `HC` exceeds a shortened last interval, where the original would step
-///   past `TFINAL`).
+/// * at the start of that last call, if `|HC| >= |interval|·(1 − 1e-10)`
+///   the first step is exactly the interval (where the original would step
+///   past `TFINAL`). Every other call starts, as the original's, with
+///   `H = HC` and `TT = T + HC`.
 ///
 /// [`Integrator::start`] abandons any unfinished call; the next step
 /// starts a new call at the restart state, which re-evaluates `F0` there
@@ -245,8 +244,12 @@ impl KuttaMerson {
         self.tt = t + self.h;
         self.tfinal = tfinal;
         self.entry = true;
+        // The last interval, cut to end on t_end: a step that would pass its
+        // end is cut too. (Not on a full interval: there `t + HC` is TFINAL
+        // itself when HC = INTEGSTP, while `tfinal − t` may differ from
+        // INTEGSTP in its last bit, and the original steps by HC.)
         let interval = tfinal - t;
-        if self.hc.abs() >= interval.abs() * (1.0 - LAST_INTERVAL_SLACK) {
+        if tfinal != t + integstp && self.hc.abs() >= interval.abs() * (1.0 - LAST_INTERVAL_SLACK) {
             self.h = interval;
             self.tt = tfinal;
         }
@@ -754,6 +757,24 @@ mod tests {
         mode: KuttaMode,
         calls: usize,
     ) {
+        compare_with_reference_from(0.0, sys, y0, integstp, abserr, relerr, mode, calls)
+    }
+
+    /// `calls` KUTTA calls of the transcription from `(t0, y0)` (backwards
+    /// for a negative `integstp`) against one `solve` over the same
+    /// interval: the same right-hand-side calls, print points, HC and
+    /// NUMCUTS, bit for bit.
+    #[allow(clippy::too_many_arguments)]
+    fn compare_with_reference_from<S: OdeSystem + Clone>(
+        t0: f64,
+        sys: S,
+        y0: &[f64],
+        integstp: f64,
+        abserr: f64,
+        relerr: f64,
+        mode: KuttaMode,
+        calls: usize,
+    ) {
         let n = y0.len();
         let com = match mode {
             KuttaMode::ReuseBoundaryDerivative => 1,
@@ -766,7 +787,7 @@ mod tests {
         };
         let mut rk = RefKutta::new(n);
         let mut ry = y0.to_vec();
-        let mut rt = 0.0;
+        let mut rt = t0;
         let mut rpoints = vec![];
         for _ in 0..calls {
             let mut eq = |t: f64, y: &[f64], d: &mut [f64]| rsys.rhs(t, y, d).unwrap();
@@ -784,7 +805,7 @@ mod tests {
         let mut seen = vec![];
         let mut obs = |t: f64, y: &[f64]| seen.push((t, y.to_vec()));
         let r = km
-            .solve(&mut isys, 0.0, &mut iy, t_end, &mut [], &mut obs)
+            .solve(&mut isys, t0, &mut iy, t_end, &mut [], &mut obs)
             .unwrap();
         assert_eq!(r, StopReason::Reached);
         for (pt, py) in &rpoints {
@@ -824,6 +845,10 @@ mod tests {
         ] {
             compare_with_reference(Vdp(8.0), &[2.0, 0.0], 0.125, 1e-8, 1e-7, mode, 160);
             compare_with_reference(Vdp(1.0), &[0.5, 0.3], 0.5, 1e-10, 1e-10, mode, 30);
+            // A print interval that is not a power of two (the thesis's is
+            // 0.001): `T + INTEGSTP − T` is not INTEGSTP in every last bit.
+            compare_with_reference(Vdp(1.0), &[0.5, 0.3], 0.1, 1e-6, 1e-6, mode, 60);
+            compare_with_reference(Vdp(8.0), &[2.0, 0.0], 0.001, 1e-14, 1e-14, mode, 1000);
         }
     }
 
@@ -862,6 +887,13 @@ mod tests {
         let doublings = i64::from(km.numcuts()) - 20 + km.stats().rejected as i64;
         assert!(doublings > 0, "NUMCUTS {}, {:?}", km.numcuts(), km.stats());
         assert!((y[0] - 1.0 / 21.0).abs() < 1e-9);
+        // Backwards, and over negative times, where the original's test of
+        // absolute times `|TT + 2H| <= |TFINAL|` turns round (the doubled
+        // step must then pass TFINAL) and `|2H| <= |INTEGSTP|` alone keeps
+        // HC within the print interval.
+        compare_with_reference(Hyperbolic, &[1.0], -0.4, 1e-300, 1e-9, KuttaMode::ReuseBoundaryDerivative, 2);
+        compare_with_reference_from(-5.0, Decay, &[1.0], 0.1, 1e-10, 0.0, KuttaMode::ReuseBoundaryDerivative, 50);
+        compare_with_reference_from(5.0, Decay, &[1.0], -0.1, 1e-10, 1e-10, KuttaMode::ReuseBoundaryDerivative, 50);
         // With an error far below ABSERR from the start, the step stays at INTEGSTP.
         let mut km = KuttaMerson::new(1, 0.1, 1e-6, 0.0);
         km.solve(&mut Decay, 0.0, &mut [1.0], 5.0, &mut [], &mut NoObserver).unwrap();
