@@ -68,10 +68,20 @@ pub enum KuttaMode {
 /// * After an accepted step the step is doubled (`NUMCUTS += 1`) when every
 ///   component had `64·ERROR <= TEST` or `64·ERROR <= ABSERR`, provided
 ///   `|2H| <= |INTEGSTP|` and `|TT + 2H| <= |TFINAL|` (a comparison of
-///   absolute times, as in the original). A consequence: once halved, `HC`
-///   never climbs back to `INTEGSTP`, since a doubled step of `INTEGSTP`
-///   taken from inside a print interval cannot end by its `TFINAL`; after
-///   the first halving the longest step is `INTEGSTP/2`.
+///   absolute times, as in the original). A consequence: over positive
+///   times, once halved, `HC` never climbs back to `INTEGSTP`, since a
+///   doubled step of `INTEGSTP` taken from inside a print interval cannot
+///   end by its `TFINAL`; after the first halving the longest step is
+///   `INTEGSTP/2`. Over negative times (forwards; positive times
+///   backwards) the test turns round: a step doubles only where the
+///   doubled step would end past `TFINAL`. `HC` may then return to
+///   `INTEGSTP`, but a sliver step cannot double within its call and the
+///   integration crawls: with a print interval that is not a power of two,
+///   `HC` can be `TFINAL − T` short of `INTEGSTP` in its last bits
+///   (0.09999999999997655 for 0.1), the call ends with a 2e-14 step, and
+///   that step becomes `HC`. The step limit ([`KuttaMerson::with_max_steps`])
+///   reports it as [`IntegrationError::TooManySteps`]. The thesis's swings,
+///   over positive times, are not affected.
 /// * Each call advances exactly one print interval `INTEGSTP`
 ///   (`TFINAL = T + INTEGSTP`). When the next step would end within
 ///   `0.1 H` of `TFINAL` (or past it), it is stretched or shortened to end on
@@ -799,7 +809,10 @@ mod tests {
             inner: sys,
             calls: vec![],
         };
-        let mut km = KuttaMerson::new(n, integstp, abserr, relerr).with_mode(mode);
+        // A run that strays from the reference fails, rather than wanders.
+        let mut km = KuttaMerson::new(n, integstp, abserr, relerr)
+            .with_mode(mode)
+            .with_max_steps(rsys.calls.len() + 1);
         let mut iy = y0.to_vec();
         let t_end = rpoints.last().unwrap().0;
         let mut seen = vec![];
@@ -894,10 +907,31 @@ mod tests {
         compare_with_reference(Hyperbolic, &[1.0], -0.4, 1e-300, 1e-9, KuttaMode::ReuseBoundaryDerivative, 2);
         compare_with_reference_from(-5.0, Decay, &[1.0], 0.1, 1e-10, 0.0, KuttaMode::ReuseBoundaryDerivative, 50);
         compare_with_reference_from(5.0, Decay, &[1.0], -0.1, 1e-10, 1e-10, KuttaMode::ReuseBoundaryDerivative, 50);
+        // Over negative times the step returns to INTEGSTP (at y < 3.7e-5,
+        // t ≈ -10), and there only `|2H| <= |INTEGSTP|` stops it doubling
+        // past the print interval. (A dyadic INTEGSTP: see the module's
+        // note on slivers over negative times.)
+        compare_with_reference_from(-20.0, Decay, &[1.0], 0.125, 1e-10, 0.0, KuttaMode::ReuseBoundaryDerivative, 100);
         // With an error far below ABSERR from the start, the step stays at INTEGSTP.
         let mut km = KuttaMerson::new(1, 0.1, 1e-6, 0.0);
         km.solve(&mut Decay, 0.0, &mut [1.0], 5.0, &mut [], &mut NoObserver).unwrap();
         assert_eq!((km.hc(), km.numcuts(), km.stats().steps, km.stats().rejected), (0.1, 20, 50, 0));
+    }
+
+    /// The original's crawl over negative times (see the type's docs): the
+    /// step is doubled back to 0.1 minus a few ulps, a 2.3e-14 sliver ends
+    /// the next call and becomes HC, and no step of the call after it can
+    /// double. The step limit turns the crawl into an error.
+    #[test]
+    fn sliver_step_over_negative_times_is_reported_not_endless() {
+        let mut km = KuttaMerson::new(1, 0.1, 1e-10, 0.0).with_max_steps(20_000);
+        let mut y = [1.0];
+        let r = km.solve(&mut Decay, -20.0, &mut y, -10.0, &mut [], &mut NoObserver);
+        match r {
+            Err(IntegrationError::TooManySteps { t, .. }) => assert!((t - -14.2).abs() < 0.05, "t = {t}"),
+            other => panic!("{other:?}"),
+        }
+        assert!(km.hc() > 0.0 && km.hc() < 1e-12, "HC {}", km.hc());
     }
 
     #[test]
