@@ -1934,4 +1934,273 @@ mod tests {
         }
         std::fs::remove_dir_all(&dir).unwrap();
     }
+
+    /// Hansen's tutorial (arXiv:1604.00772), Table 1 and Fig. 6's
+    /// (μ/μ_w, λ)-CMA-ES with positive weights, written again from the
+    /// paper: C^{-1/2} from nalgebra's eigensolver rather than the crate's
+    /// Jacobi, the rank-one and rank-μ updates as matrix products, `c1`'s
+    /// correction folded into `c1a` (pycma's form). Only `cmaes.m`'s cap of
+    /// the step-size change at e and its flat-fitness rule are added.
+    struct Tutorial {
+        lambda: usize,
+        weights: Vec<f64>,
+        mueff: f64,
+        cc: f64,
+        cs: f64,
+        c1: f64,
+        cmu: f64,
+        damps: f64,
+        chin: f64,
+        mean: nalgebra::DVector<f64>,
+        sigma: f64,
+        c: nalgebra::DMatrix<f64>,
+        pc: nalgebra::DVector<f64>,
+        ps: nalgebra::DVector<f64>,
+        g: i32,
+    }
+
+    impl Tutorial {
+        fn new(mean: &[f64], sigma: &[f64], lambda: usize) -> Self {
+            let n = mean.len() as f64;
+            let mu = lambda / 2;
+            let w: Vec<f64> = (1..=mu).map(|i| ((lambda as f64 + 1.0) / 2.0).ln() - (i as f64).ln()).collect();
+            let total: f64 = w.iter().sum();
+            let weights: Vec<f64> = w.iter().map(|v| v / total).collect();
+            let mueff = weights.iter().sum::<f64>().powi(2) / weights.iter().map(|v| v * v).sum::<f64>();
+            let cs = (mueff + 2.0) / (n + mueff + 5.0);
+            let c1 = 2.0 / ((n + 1.3).powi(2) + mueff);
+            let sigma0 = sigma.iter().copied().fold(0.0, f64::max);
+            Tutorial {
+                lambda,
+                weights,
+                mueff,
+                cc: (4.0 + mueff / n) / (n + 4.0 + 2.0 * mueff / n),
+                cs,
+                c1,
+                cmu: (1.0 - c1).min(2.0 * (mueff - 2.0 + 1.0 / mueff) / ((n + 2.0).powi(2) + mueff)),
+                damps: 1.0 + 2.0 * (0.0f64).max(((mueff - 1.0) / (n + 1.0)).sqrt() - 1.0) + cs,
+                chin: n.sqrt() * (1.0 - 1.0 / (4.0 * n) + 1.0 / (21.0 * n * n)),
+                mean: nalgebra::DVector::from_column_slice(mean),
+                sigma: sigma0,
+                c: nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+                    mean.len(),
+                    sigma.iter().map(|s| (s / sigma0).powi(2)),
+                )),
+                pc: nalgebra::DVector::zeros(mean.len()),
+                ps: nalgebra::DVector::zeros(mean.len()),
+                g: 0,
+            }
+        }
+
+        /// One generation from the candidates and their costs (minimised).
+        fn tell(&mut self, xs: &[Vec<f64>], costs: &[f64]) {
+            use nalgebra::{DMatrix, DVector};
+            let n = self.mean.len();
+            let mut order: Vec<usize> = (0..self.lambda).collect();
+            order.sort_by(|&a, &b| costs[a].partial_cmp(&costs[b]).unwrap());
+            let x = |k: usize| DVector::from_column_slice(&xs[order[k]]);
+            let old = self.mean.clone();
+            self.mean = (0..self.weights.len()).map(|k| x(k) * self.weights[k]).sum();
+            let y = (&self.mean - &old) / self.sigma;
+            let eig = self.c.clone().symmetric_eigen();
+            let inv_sqrt = &eig.eigenvectors
+                * DMatrix::from_diagonal(&eig.eigenvalues.map(|v| 1.0 / v.sqrt()))
+                * eig.eigenvectors.transpose();
+            self.ps = &self.ps * (1.0 - self.cs) + inv_sqrt * &y * (self.cs * (2.0 - self.cs) * self.mueff).sqrt();
+            self.g += 1;
+            let hsig = self.ps.norm() / (1.0 - (1.0 - self.cs).powi(2 * self.g)).sqrt() / self.chin
+                < 1.4 + 2.0 / (n as f64 + 1.0);
+            let hsig = if hsig { 1.0 } else { 0.0 };
+            self.pc = &self.pc * (1.0 - self.cc) + &y * (hsig * (self.cc * (2.0 - self.cc) * self.mueff).sqrt());
+            let c1a = self.c1 - (1.0 - hsig) * self.c1 * self.cc * (2.0 - self.cc);
+            let mut rank_mu = DMatrix::zeros(n, n);
+            for (k, w) in self.weights.iter().enumerate() {
+                let yk = (x(k) - &old) / self.sigma;
+                rank_mu += &yk * yk.transpose() * *w;
+            }
+            self.c = &self.c * (1.0 - c1a - self.cmu) + &self.pc * self.pc.transpose() * self.c1 + rank_mu * self.cmu;
+            self.sigma *= ((self.cs / self.damps) * (self.ps.norm() / self.chin - 1.0)).min(1.0).exp();
+            let kth = ((0.1 + self.lambda as f64 / 4.0).ceil() as usize).min(self.lambda - 1);
+            if costs[order[0]] == costs[order[kth]] {
+                self.sigma *= (0.2 + self.cs / self.damps).exp();
+            }
+        }
+    }
+
+    /// Generation after generation, the strategy's mean, step size, paths
+    /// and covariance are the tutorial's (to rounding), from an anisotropic
+    /// start, on a rotated ellipsoid and on a terraced sphere whose ties
+    /// and flat generations exercise the ranking and the flat-fitness rule.
+    #[test]
+    fn each_generation_is_the_tutorials_update() {
+        fn rotated_ellipsoid(x: &[f64]) -> f64 {
+            // y = R x with R mixing every pair of coordinates.
+            let n = x.len();
+            (0..n)
+                .map(|i| {
+                    let y: f64 = (0..n).map(|j| ((i + 2 * j) as f64).cos() * x[j]).sum();
+                    10f64.powf(3.0 * i as f64 / (n - 1) as f64) * y * y
+                })
+                .sum()
+        }
+        fn terraced(x: &[f64]) -> f64 {
+            (4.0 * sphere(x)).floor()
+        }
+        for (f, generations) in [(rotated_ellipsoid as fn(&[f64]) -> f64, 150), (terraced, 40)] {
+            let mean = [1.0, -2.0, 0.5, 3.0, -1.0];
+            let sigma = [0.5, 1.0, 0.25, 0.8, 0.6];
+            let mut config = CmaesConfig::new(mean.to_vec(), sigma.to_vec());
+            config.max_restarts = 0;
+            let mut cm = Cmaes::new(config, 11).unwrap();
+            let mut tut = Tutorial::new(&mean, &sigma, cm.parameters().lambda);
+            let mut flat = 0;
+            for g in 0..generations {
+                let xs = cm.ask();
+                let costs: Vec<f64> = xs.iter().map(|x| f(x)).collect();
+                let scores: Vec<f64> = costs.iter().map(|c| -c).collect();
+                let mut sorted = costs.clone();
+                sorted.sort_by(f64::total_cmp);
+                flat += usize::from(sorted[0] == sorted[(0.1 + xs.len() as f64 / 4.0).ceil() as usize]);
+                tut.tell(&xs, &costs);
+                cm.tell(&xs, &scores);
+                assert!(cm.finished().is_none() && cm.runs().is_empty(), "generation {g}: the run ended");
+                let st = &cm.strategy;
+                let close = |what: &str, a: &[f64], b: &[f64]| {
+                    let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                        assert!((x - y).abs() <= 1e-9 * scale, "generation {g}: {what}[{i}] {x} against {y}");
+                    }
+                };
+                close("mean", &st.mean, tut.mean.as_slice());
+                close("sigma", &[st.sigma], &[tut.sigma]);
+                close("ps", &st.ps, tut.ps.as_slice());
+                close("pc", &st.pc, tut.pc.as_slice());
+                close("C", &st.c, tut.c.transpose().as_slice());
+            }
+            if generations == 40 {
+                assert!(flat > 0, "no flat generation: the rule went untested");
+            }
+        }
+    }
+
+    /// Each termination criterion fires at its definition's threshold and
+    /// not before, on a hand-set state where nothing else would fire.
+    #[test]
+    fn each_termination_criterion_fires_where_its_definition_says() {
+        let mut config = CmaesConfig::new(vec![1.0, 2.0, 3.0], vec![1.0; 3]);
+        config.tol_x = 2f64.powi(-20);
+        config.tol_fun = 2f64.powi(-10);
+        config.tol_condition = 1e4;
+        config.tol_up_sigma = 10.0;
+        let base = Cmaes::new(config, 0).unwrap();
+        let lambda = base.parameters().lambda;
+        let raw: Vec<f64> = (0..lambda).map(|k| 5.0 + k as f64).collect();
+        let ones = [1.0; 3];
+        let reason = |edit: &dyn Fn(&mut Strategy), raw: &[f64], ev: Option<&[f64]>| {
+            let mut cm = base.clone();
+            edit(&mut cm.strategy);
+            cm.termination(raw, ev)
+        };
+        let none: &dyn Fn(&mut Strategy) = &|_| {};
+        assert_eq!(reason(none, &raw, Some(&ones)), None);
+
+        // Numerical trouble.
+        assert_eq!(
+            reason(none, &raw, None).as_deref(),
+            Some("numerical: covariance matrix not positive definite")
+        );
+        let broken: [&dyn Fn(&mut Strategy); 6] = [
+            &|s| s.sigma = f64::NAN,
+            &|s| s.sigma = 0.0,
+            &|s| s.sigma = -1.0,
+            &|s| s.mean[1] = f64::INFINITY,
+            &|s| s.c[4] = f64::NAN,
+            &|s| s.pc[2] = f64::NEG_INFINITY,
+        ];
+        for edit in broken {
+            assert_eq!(reason(edit, &raw, Some(&ones)).as_deref(), Some("numerical: non-finite state"));
+        }
+
+        // TolFun: the range of the full history and the current costs.
+        let full = base.strategy.fun_hist_len();
+        let tol = 2f64.powi(-10);
+        let flat: Vec<f64> = (0..lambda).map(|k| if k == 1 { tol } else { 0.0 }).collect();
+        assert_eq!(reason(&|s| s.fun_hist = vec![0.0; full], &flat, Some(&ones)).as_deref(), Some("tolfun"));
+        assert_eq!(reason(&|s| s.fun_hist = vec![0.0; full - 1], &flat, Some(&ones)), None);
+        let wide: Vec<f64> = (0..lambda).map(|k| if k == 1 { 2.0 * tol } else { 0.0 }).collect();
+        assert_eq!(reason(&|s| s.fun_hist = vec![0.0; full], &wide, Some(&ones)), None);
+        let older_worse = |s: &mut Strategy| {
+            s.fun_hist = vec![0.0; full];
+            s.fun_hist[0] = -tol;
+        };
+        assert_eq!(reason(&older_worse, &flat, Some(&ones)), None);
+
+        // TolX: σ·max(|p_c,i|, √C_ii) below tol_x in every coordinate.
+        let tol_x = 2f64.powi(-20);
+        assert_eq!(reason(&|s| s.sigma = tol_x / 2.0, &raw, Some(&ones)).as_deref(), Some("tolx"));
+        assert_eq!(reason(&|s| s.sigma = tol_x, &raw, Some(&ones)), None);
+        let one_path_long = |s: &mut Strategy| {
+            s.sigma = tol_x / 2.0;
+            s.pc[1] = 4.0;
+        };
+        assert_eq!(reason(&one_path_long, &raw, Some(&ones)), None);
+        let one_variance_large = |s: &mut Strategy| {
+            s.sigma = tol_x / 2.0;
+            s.c[8] = 16.0;
+        };
+        assert_eq!(reason(&one_variance_large, &raw, Some(&ones)), None);
+
+        // NoEffectAxis: 0.1σ along the principal axis `iteration mod n`,
+        // here a short one (√λ = 1e-3) beside a mean of 1e14.
+        let short_axis = |iteration: u64| {
+            move |s: &mut Strategy| {
+                s.mean[0] = 1e14;
+                s.d[0] = 1e-3;
+                s.iteration = iteration;
+            }
+        };
+        assert_eq!(reason(&short_axis(3), &raw, Some(&ones)).as_deref(), Some("noeffectaxis"));
+        assert_eq!(reason(&short_axis(4), &raw, Some(&ones)), None);
+
+        // NoEffectCoord: 0.2σ√C_ii in any one coordinate.
+        assert_eq!(reason(&|s| s.mean[1] = 1e17, &raw, Some(&ones)).as_deref(), Some("noeffectcoord"));
+        assert_eq!(reason(&|s| s.mean[1] = 1e14, &raw, Some(&ones)), None);
+
+        // ConditionCov: the largest eigenvalue over the smallest, wherever they are.
+        assert_eq!(reason(none, &raw, Some(&[2.0, 1.5e4, 1.0])).as_deref(), Some("conditioncov"));
+        assert_eq!(reason(none, &raw, Some(&[2.0, 1.5e4, 3.0])), None);
+        assert_eq!(reason(none, &raw, Some(&[1.0, 1e4, 1.0])), None);
+
+        // TolUpSigma: σ/σ₀ against tol_up_sigma·√λ_max.
+        assert_eq!(reason(&|s| s.sigma = 25.0, &raw, Some(&[1.0, 4.0, 1.0])).as_deref(), Some("tolupsigma"));
+        assert_eq!(reason(&|s| s.sigma = 19.0, &raw, Some(&[1.0, 4.0, 1.0])), None);
+        let larger_start = |s: &mut Strategy| {
+            s.sigma = 25.0;
+            s.sigma0 = 2.0;
+        };
+        assert_eq!(reason(&larger_start, &raw, Some(&[1.0, 4.0, 1.0])), None);
+
+        // Stagnation: the newest 30 % of both the best and the median costs
+        // no better than the oldest 30 %, once the window is long enough.
+        let len = base.strategy.stagnation_min_len();
+        let trend = |slope: f64| (0..len).map(|i| 10.0 + slope * i as f64).collect::<Vec<f64>>();
+        let histories = |best: Vec<f64>, median: Vec<f64>| {
+            move |s: &mut Strategy| {
+                s.best_hist = best.clone();
+                s.median_hist = median.clone();
+            }
+        };
+        assert_eq!(reason(&histories(trend(0.01), trend(0.0)), &raw, Some(&ones)).as_deref(), Some("stagnation"));
+        assert_eq!(reason(&histories(trend(-0.01), trend(0.01)), &raw, Some(&ones)), None);
+        assert_eq!(reason(&histories(trend(0.01), trend(-0.01)), &raw, Some(&ones)), None);
+        let short = |s: &mut Strategy| {
+            s.best_hist = vec![1.0; len - 1];
+            s.median_hist = vec![1.0; len - 1];
+        };
+        assert_eq!(reason(&short, &raw, Some(&ones)), None);
+        // Only the oldest and newest 30 % count: a worse middle does not.
+        let w = (0.3 * len as f64).ceil() as usize;
+        let middle: Vec<f64> = (0..len).map(|i| if i < w { 10.0 } else if i < len - w { 20.0 } else { 9.0 }).collect();
+        assert_eq!(reason(&histories(middle.clone(), middle), &raw, Some(&ones)), None);
+    }
 }
