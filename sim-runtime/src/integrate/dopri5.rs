@@ -509,6 +509,77 @@ mod tests {
         }
     }
 
+    /// The stage times (the c_i) count only where f depends on t, which no
+    /// problem above does: y' = cos(t)·y, y = exp(sin t).
+    #[test]
+    fn observed_order_is_five_where_f_depends_on_time() {
+        struct Modulated;
+        impl OdeSystem for Modulated {
+            fn dim(&self) -> usize {
+                1
+            }
+            fn rhs(&mut self, t: f64, y: &[f64], d: &mut [f64]) -> Result<(), RhsError> {
+                d[0] = t.cos() * y[0];
+                Ok(())
+            }
+        }
+        let exact = 3f64.sin().exp();
+        let e1 = (fixed(&mut Modulated, &[1.0], 3.0, 20)[0] - exact).abs();
+        let e2 = (fixed(&mut Modulated, &[1.0], 3.0, 40)[0] - exact).abs();
+        let order = (e1 / e2).log2();
+        assert!((order - 5.0).abs() < 0.35, "order {order} ({e1:e}, {e2:e})");
+    }
+
+    /// DOPRI5's convention: an initial step of 0 asks for the heuristic;
+    /// another is used as given, in the direction of integration.
+    #[test]
+    fn zero_initial_step_means_the_heuristic() {
+        let first_step = |initial_step| {
+            let mut dp = DormandPrince54::new(2, DormandPrinceOptions { initial_step, ..Default::default() });
+            dp.start(&mut VanDerPol { mu: 1.0 }, 0.0, &[2.0, 0.0], 1.0).unwrap();
+            dp.h
+        };
+        let heuristic = first_step(None);
+        assert!(heuristic > 0.0);
+        assert_eq!(first_step(Some(0.0)), heuristic);
+        assert_eq!(first_step(Some(-0.01)), 0.01);
+    }
+
+    /// After a projection (`replace_state`) the step's interpolant still
+    /// starts where the step started and ends at the new state, moved
+    /// linearly in between; the next step is the one a fresh start at the
+    /// new state would take.
+    #[test]
+    fn replaced_state_moves_the_interpolant_end_and_the_next_step() {
+        let opts = DormandPrinceOptions::default();
+        let mut dp = DormandPrince54::new(2, opts);
+        dp.start(&mut Oscillator, 0.0, &[1.0, 0.0], 1.0).unwrap();
+        dp.step(&mut Oscillator).unwrap();
+        let (t0, t1) = (dp.t_prev, dp.t);
+        let thetas = [0.0, 0.3, 1.0];
+        let mut before = [[0.0; 2]; 3];
+        for (out, th) in before.iter_mut().zip(thetas) {
+            dp.dense_output(t0 + th * (t1 - t0), out);
+        }
+        let delta = [1e-3, -2e-3];
+        let moved = [dp.y[0] + delta[0], dp.y[1] + delta[1]];
+        dp.replace_state(&mut Oscillator, &moved).unwrap();
+        for (old, th) in before.iter().zip(thetas) {
+            let mut out = [0.0; 2];
+            dp.dense_output(t0 + th * (t1 - t0), &mut out);
+            for i in 0..2 {
+                assert!((out[i] - (old[i] + th * delta[i])).abs() < 1e-15, "θ = {th}: {out:?} from {old:?}");
+            }
+        }
+        let mut fresh = DormandPrince54::new(2, opts);
+        fresh.start(&mut Oscillator, t1, &moved, 1.0).unwrap();
+        let h = dp.h;
+        let (Attempt::Done(a), Attempt::Done(b)) = (dp.attempt(&mut Oscillator, h).unwrap(), fresh.attempt(&mut Oscillator, h).unwrap()) else {
+            panic!()
+        };
+        assert_eq!((a, &dp.y1), (b, &fresh.y1));
+    }
+
     #[test]
     fn error_estimate_has_order_five() {
         // local error estimate ~ h^5 (embedded 4th order solution).
