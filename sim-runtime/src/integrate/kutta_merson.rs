@@ -758,24 +758,12 @@ mod tests {
         }
     }
 
-    fn compare_with_reference<S: OdeSystem + Clone>(
-        sys: S,
-        y0: &[f64],
-        integstp: f64,
-        abserr: f64,
-        relerr: f64,
-        mode: KuttaMode,
-        calls: usize,
-    ) {
-        compare_with_reference_from(0.0, sys, y0, integstp, abserr, relerr, mode, calls)
-    }
-
     /// `calls` KUTTA calls of the transcription from `(t0, y0)` (backwards
     /// for a negative `integstp`) against one `solve` over the same
     /// interval: the same right-hand-side calls, print points, HC and
     /// NUMCUTS, bit for bit.
     #[allow(clippy::too_many_arguments)]
-    fn compare_with_reference_from<S: OdeSystem + Clone>(
+    fn compare_with_reference<S: OdeSystem + Clone>(
         t0: f64,
         sys: S,
         y0: &[f64],
@@ -856,12 +844,12 @@ mod tests {
             KuttaMode::ReuseBoundaryDerivative,
             KuttaMode::RecomputeEachStep,
         ] {
-            compare_with_reference(Vdp(8.0), &[2.0, 0.0], 0.125, 1e-8, 1e-7, mode, 160);
-            compare_with_reference(Vdp(1.0), &[0.5, 0.3], 0.5, 1e-10, 1e-10, mode, 30);
+            compare_with_reference(0.0, Vdp(8.0), &[2.0, 0.0], 0.125, 1e-8, 1e-7, mode, 160);
+            compare_with_reference(0.0, Vdp(1.0), &[0.5, 0.3], 0.5, 1e-10, 1e-10, mode, 30);
             // A print interval that is not a power of two (the thesis's is
             // 0.001): `T + INTEGSTP − T` is not INTEGSTP in every last bit.
-            compare_with_reference(Vdp(1.0), &[0.5, 0.3], 0.1, 1e-6, 1e-6, mode, 60);
-            compare_with_reference(Vdp(8.0), &[2.0, 0.0], 0.001, 1e-14, 1e-14, mode, 1000);
+            compare_with_reference(0.0, Vdp(1.0), &[0.5, 0.3], 0.1, 1e-6, 1e-6, mode, 60);
+            compare_with_reference(0.0, Vdp(8.0), &[2.0, 0.0], 0.001, 1e-14, 1e-14, mode, 1000);
         }
     }
 
@@ -875,7 +863,7 @@ mod tests {
     /// (`y < 0.115`, t ≈ 2.2), and 0.05 stays.
     #[test]
     fn step_is_doubled_back_where_the_error_falls_but_not_to_integstp() {
-        compare_with_reference(Decay, &[1.0], 0.1, 1e-10, 0.0, KuttaMode::ReuseBoundaryDerivative, 50);
+        compare_with_reference(0.0, Decay, &[1.0], 0.1, 1e-10, 0.0, KuttaMode::ReuseBoundaryDerivative, 50);
         let mut km = KuttaMerson::new(1, 0.1, 1e-10, 0.0);
         let mut y = [1.0];
         km.solve(&mut Decay, 0.0, &mut y, 5.0, &mut [], &mut NoObserver).unwrap();
@@ -893,7 +881,7 @@ mod tests {
                 Ok(())
             }
         }
-        compare_with_reference(Hyperbolic, &[1.0], 0.4, 1e-300, 1e-9, KuttaMode::ReuseBoundaryDerivative, 50);
+        compare_with_reference(0.0, Hyperbolic, &[1.0], 0.4, 1e-300, 1e-9, KuttaMode::ReuseBoundaryDerivative, 50);
         let mut km = KuttaMerson::new(1, 0.4, 1e-300, 1e-9);
         let mut y = [1.0];
         km.solve(&mut Hyperbolic, 0.0, &mut y, 20.0, &mut [], &mut NoObserver).unwrap();
@@ -904,14 +892,14 @@ mod tests {
         // absolute times `|TT + 2H| <= |TFINAL|` turns round (the doubled
         // step must then pass TFINAL) and `|2H| <= |INTEGSTP|` alone keeps
         // HC within the print interval.
-        compare_with_reference(Hyperbolic, &[1.0], -0.4, 1e-300, 1e-9, KuttaMode::ReuseBoundaryDerivative, 2);
-        compare_with_reference_from(-5.0, Decay, &[1.0], 0.1, 1e-10, 0.0, KuttaMode::ReuseBoundaryDerivative, 50);
-        compare_with_reference_from(5.0, Decay, &[1.0], -0.1, 1e-10, 1e-10, KuttaMode::ReuseBoundaryDerivative, 50);
+        compare_with_reference(0.0, Hyperbolic, &[1.0], -0.4, 1e-300, 1e-9, KuttaMode::ReuseBoundaryDerivative, 2);
+        compare_with_reference(-5.0, Decay, &[1.0], 0.1, 1e-10, 0.0, KuttaMode::ReuseBoundaryDerivative, 50);
+        compare_with_reference(5.0, Decay, &[1.0], -0.1, 1e-10, 1e-10, KuttaMode::ReuseBoundaryDerivative, 50);
         // Over negative times the step returns to INTEGSTP (at y < 3.7e-5,
         // t ≈ -10), and there only `|2H| <= |INTEGSTP|` stops it doubling
         // past the print interval. (A dyadic INTEGSTP: see the module's
         // note on slivers over negative times.)
-        compare_with_reference_from(-20.0, Decay, &[1.0], 0.125, 1e-10, 0.0, KuttaMode::ReuseBoundaryDerivative, 100);
+        compare_with_reference(-20.0, Decay, &[1.0], 0.125, 1e-10, 0.0, KuttaMode::ReuseBoundaryDerivative, 100);
         // With an error far below ABSERR from the start, the step stays at INTEGSTP.
         let mut km = KuttaMerson::new(1, 0.1, 1e-6, 0.0);
         km.solve(&mut Decay, 0.0, &mut [1.0], 5.0, &mut [], &mut NoObserver).unwrap();
