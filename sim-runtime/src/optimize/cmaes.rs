@@ -655,6 +655,7 @@ impl Strategy {
         let pen = &mut self.penalty;
 
         // Fitness spread per unit squared distance: IQR / n / mean(diag C) / σ².
+        // Failures (+∞) are left out: `cmaes.m` has none (it resamples NaN).
         let mut finite: Vec<f64> = raw.iter().copied().filter(|f| f.is_finite()).collect();
         finite.sort_by(f64::total_cmp);
         let mut val = if finite.is_empty() {
@@ -2079,6 +2080,270 @@ mod tests {
             }
             if generations == 40 {
                 assert!(flat > 0, "no flat generation: the rule went untested");
+            }
+        }
+    }
+
+    /// `cmaes.m`'s "handle boundaries" block (version 3.61, default
+    /// `flgscale = 0`), written again from its source beside [`Tutorial`]:
+    /// `myprctile`, the IQR-based `dfithist`, the initial weights scaled by
+    /// `diag C / mean(diag C)`, their increase while the mean is out of
+    /// bounds and moving away, and the penalty added to the raw costs.
+    struct BoundaryHandling {
+        lower: Vec<f64>,
+        upper: Vec<f64>,
+        weights: Vec<f64>,
+        dfithist: Vec<f64>,
+        validfitval: bool,
+        iniphase: bool,
+    }
+
+    impl BoundaryHandling {
+        fn new(lower: &[f64], upper: &[f64]) -> Self {
+            BoundaryHandling {
+                lower: lower.to_vec(),
+                upper: upper.to_vec(),
+                weights: vec![0.0; lower.len()],
+                dfithist: vec![1.0],
+                validfitval: false,
+                iniphase: true,
+            }
+        }
+
+        /// `myprctile(inar, perc)` for one percentile.
+        fn myprctile(inar: &[f64], p: f64) -> f64 {
+            let mut sar = inar.to_vec();
+            sar.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            let n = sar.len() as f64;
+            if p <= 100.0 * (0.5 / n) {
+                return sar[0];
+            }
+            if p >= 100.0 * ((n - 0.5) / n) {
+                return sar[sar.len() - 1];
+            }
+            // 1-based as in the source: the largest i with p > 100 (i − 0.5) / N.
+            let avail = |i: usize| 100.0 * (i as f64 - 0.5) / n;
+            let i = (1..=sar.len()).filter(|&i| p > avail(i)).max().unwrap();
+            sar[i - 1] + (sar[i] - sar[i - 1]) * (p - avail(i)) / (avail(i + 1) - avail(i))
+        }
+
+        /// `fitness.sel` of one generation; `countiter` counts this one.
+        #[allow(clippy::too_many_arguments)]
+        fn sel(
+            &mut self,
+            tut: &Tutorial,
+            xold: &[f64],
+            countiter: i32,
+            arx: &[Vec<f64>],
+            arxvalid: &[Vec<f64>],
+            raw: &[f64],
+        ) -> Vec<f64> {
+            let n = self.weights.len();
+            let nf = n as f64;
+            let diag_c: Vec<f64> = (0..n).map(|i| tut.c[(i, i)]).collect();
+            let mean_diag = diag_c.iter().sum::<f64>() / nf;
+            let mut val = (Self::myprctile(raw, 75.0) - Self::myprctile(raw, 25.0))
+                / nf
+                / mean_diag
+                / tut.sigma.powi(2);
+            if !val.is_finite() {
+                val = self.dfithist.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            } else if val == 0.0 {
+                val = self.dfithist.iter().copied().filter(|&v| v > 0.0).fold(f64::INFINITY, f64::min);
+            } else if !self.validfitval {
+                self.dfithist.clear();
+                self.validfitval = true;
+            }
+            if (self.dfithist.len() as f64) < 20.0 + (3.0 * nf) / tut.lambda as f64 {
+                self.dfithist.push(val);
+            } else {
+                self.dfithist.remove(0);
+                self.dfithist.push(val);
+            }
+            let xmean = tut.mean.as_slice();
+            let mut tx = xmean.to_vec();
+            let mut ti = vec![0.0; n];
+            for i in 0..n {
+                if tx[i] < self.lower[i] {
+                    tx[i] = self.lower[i];
+                    ti[i] = -1.0;
+                }
+                if tx[i] > self.upper[i] {
+                    tx[i] = self.upper[i];
+                    ti[i] = 1.0;
+                }
+            }
+            let any_ti = ti.iter().any(|&t| t != 0.0);
+            if self.iniphase && any_ti {
+                let mut sorted = self.dfithist.clone();
+                sorted.sort_by(|a, b| a.partial_cmp(b).unwrap());
+                let m = sorted.len();
+                let median = if m % 2 == 1 { sorted[m / 2] } else { 0.5 * (sorted[m / 2 - 1] + sorted[m / 2]) };
+                for i in 0..n {
+                    if self.lower[i] > f64::NEG_INFINITY || self.upper[i] < f64::INFINITY {
+                        self.weights[i] = 2.0002 * median / (diag_c[i] / mean_diag);
+                    }
+                }
+                if self.validfitval && countiter > 2 {
+                    self.iniphase = false;
+                }
+            }
+            if any_ti {
+                let sign = |v: f64| if v > 0.0 { 1.0 } else if v < 0.0 { -1.0 } else { 0.0 };
+                for i in 0..n {
+                    let d = xmean[i] - tx[i];
+                    let far = d.abs() > 3.0 * (1.0f64).max(nf.sqrt() / tut.mueff) * tut.sigma * diag_c[i].sqrt();
+                    if ti[i] != 0.0 && far && sign(d) == sign(xmean[i] - xold[i]) {
+                        self.weights[i] *= 1.2f64.powf((tut.mueff / 10.0 / nf).min(1.0));
+                    }
+                }
+            }
+            (0..raw.len())
+                .map(|k| raw[k] + (0..n).map(|i| self.weights[i] * (arxvalid[k][i] - arx[k][i]).powi(2)).sum::<f64>())
+                .collect()
+        }
+    }
+
+    /// With bounds, each generation is the tutorial's update of the samples
+    /// ranked by `cmaes.m`'s penalised costs: bounds above, below, on both
+    /// sides and none, an optimum far outside them so that the mean leaves
+    /// the box, the penalty's weights and history compared with the strategy.
+    /// Then, on hand-set states, the cases a run rarely reaches: the mean far
+    /// out and moving away (the weights grow), moving back, near the bound,
+    /// standing still; the initial phase; flat and failed generations.
+    #[test]
+    fn bounded_generations_are_cmaes_ms_boundary_handling() {
+        let lower = [f64::NEG_INFINITY, -1.0, -0.2, f64::NEG_INFINITY, -3.0];
+        let upper = [1.0, f64::INFINITY, 0.2, f64::INFINITY, 3.0];
+        let centre = [100.0, -100.0, 5.0, 0.5, -0.5];
+        let cost = |x: &[f64]| -> f64 {
+            (0..5)
+                .map(|i| {
+                    let y: f64 = (0..5).map(|j| ((i + 2 * j) as f64).cos() * (x[j] - centre[j])).sum();
+                    10f64.powf(i as f64 / 2.0) * y * y
+                })
+                .sum()
+        };
+        let mean = [0.8, -0.8, 0.0, 0.0, 1.0];
+        let sigma = [0.4, 0.5, 0.1, 0.6, 0.8];
+        let mut config = CmaesConfig::new(mean.to_vec(), sigma.to_vec());
+        config.bounds = Some(Bounds::new(lower.to_vec(), upper.to_vec()).unwrap());
+        config.max_restarts = 0;
+        let mut cm = Cmaes::new(config, 5).unwrap();
+        let mut tut = Tutorial::new(&mean, &sigma, cm.parameters().lambda);
+        let mut bnd = BoundaryHandling::new(&lower, &upper);
+        let mut xold = mean.to_vec();
+        let mut outside = 0;
+        let close = |what: &str, a: &[f64], b: &[f64]| {
+            assert_eq!(a.len(), b.len(), "{what}: lengths");
+            let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                assert!((x - y).abs() <= 1e-9 * scale, "{what}[{i}]: {x} against {y}");
+            }
+        };
+        for g in 0..150 {
+            let samples = cm.sample();
+            let xs = cm.ask();
+            let arx: Vec<Vec<f64>> = samples.iter().map(|s| s.x.clone()).collect();
+            let raw: Vec<f64> = xs.iter().map(|x| cost(x)).collect();
+            let sel = bnd.sel(&tut, &xold, g + 1, &arx, &xs, &raw);
+            outside += usize::from((0..5).any(|i| tut.mean[i] < lower[i] || tut.mean[i] > upper[i]));
+            xold = tut.mean.as_slice().to_vec();
+            tut.tell(&arx, &sel);
+            cm.tell(&xs, &raw.iter().map(|c| -c).collect::<Vec<_>>());
+            assert!(cm.finished().is_none() && cm.runs().is_empty(), "generation {g}: the run ended");
+            let st = &cm.strategy;
+            let at = |what: &str| format!("generation {g}: {what}");
+            close(&at("penalty weights"), &st.penalty.weights, &bnd.weights);
+            close(&at("dfithist"), &st.penalty.dfithist, &bnd.dfithist);
+            assert_eq!(st.penalty.initial_phase, bnd.iniphase, "{}", at("initial phase"));
+            close(&at("mean"), &st.mean, tut.mean.as_slice());
+            close(&at("sigma"), &[st.sigma], &[tut.sigma]);
+            close(&at("C"), &st.c, tut.c.transpose().as_slice());
+        }
+        assert!(outside > 20, "the mean was outside the bounds in {outside} generations only");
+        assert!(!bnd.iniphase, "the initial phase never ended");
+
+        // Hand-set states, each penalised by both from the same start.
+        let bounds = cm.config.bounds.clone().unwrap();
+        let n = 5;
+        let st0 = cm.strategy.clone();
+        let mueff = st0.params.mueff;
+        // The distance beyond which the weights grow, per coordinate.
+        let far = |i: usize| 3.0 * (1.0f64).max((n as f64).sqrt() / mueff) * st0.sigma * st0.c[i * n + i].sqrt();
+        type Edit<'a> = Box<dyn Fn(&mut Strategy) + 'a>;
+        let out = |i: usize, times: f64, moving: f64| -> Edit<'_> {
+            Box::new(move |st: &mut Strategy| {
+                let side = if upper[i].is_finite() { 1.0 } else { -1.0 };
+                let edge = if side > 0.0 { upper[i] } else { lower[i] };
+                st.mean[i] = edge + side * times * far(i);
+                st.prev_mean[i] = st.mean[i] - side * moving * far(i);
+            })
+        };
+        // (what, edit, initial phase at this iteration, all costs equal to, the weight that grows)
+        let cases: Vec<(&str, Edit<'_>, Option<u64>, Option<f64>, Option<usize>)> = vec![
+            ("far above the upper bound, moving away", out(0, 2.0, 0.5), None, None, Some(0)),
+            ("far above, moving back", out(0, 2.0, -0.5), None, None, None),
+            ("far above, standing still", out(0, 2.0, 0.0), None, None, None),
+            ("above, within the distance", out(0, 0.8, 0.5), None, None, None),
+            ("far below the lower bound, moving away", out(1, 3.0, 1.0), None, None, Some(1)),
+            ("far out of a box bounded on both sides", out(4, 1.5, 0.2), None, None, Some(4)),
+            ("the initial phase at generation 2", out(2, 0.1, 0.1), Some(1), None, None),
+            ("the initial phase ending at generation 3", out(2, 0.1, 0.1), Some(2), None, None),
+            ("a flat generation", out(0, 2.0, 0.5), None, Some(7.0), Some(0)),
+            ("failures only", out(1, 3.0, 1.0), None, Some(f64::INFINITY), Some(1)),
+        ];
+        for (what, edit, initial, flat, grows) in cases {
+            let mut c = cm.clone();
+            edit(&mut c.strategy);
+            if let Some(iteration) = initial {
+                c.strategy.penalty.initial_phase = true;
+                c.strategy.penalty.weights = vec![0.0; n];
+                c.strategy.iteration = iteration;
+            }
+            let st = c.strategy.clone();
+            let samples = c.sample();
+            let arx: Vec<Vec<f64>> = samples.iter().map(|s| s.x.clone()).collect();
+            let arxvalid: Vec<Vec<f64>> = samples.iter().map(|s| s.feasible.clone()).collect();
+            let raw: Vec<f64> = match flat {
+                Some(v) => vec![v; arx.len()],
+                None => arxvalid.iter().map(|x| cost(x)).collect(),
+            };
+            let mut tut = Tutorial::new(&st.mean, &sigma, st.params.lambda);
+            tut.sigma = st.sigma;
+            tut.c = nalgebra::DMatrix::from_row_slice(n, n, &st.c);
+            let mut bnd = BoundaryHandling {
+                lower: lower.to_vec(),
+                upper: upper.to_vec(),
+                weights: st.penalty.weights.clone(),
+                dfithist: st.penalty.dfithist.clone(),
+                validfitval: st.penalty.valid,
+                iniphase: st.penalty.initial_phase,
+            };
+            let expected = bnd.sel(&tut, &st.prev_mean, st.iteration as i32 + 1, &arx, &arxvalid, &raw);
+            let mut sel = raw.clone();
+            c.strategy.penalize(&bounds, &samples, &raw, &mut sel);
+            let pen = &c.strategy.penalty;
+            close(&format!("{what}: weights"), &pen.weights, &bnd.weights);
+            close(&format!("{what}: dfithist"), &pen.dfithist, &bnd.dfithist);
+            assert_eq!(pen.initial_phase, bnd.iniphase, "{what}: initial phase");
+            assert_eq!(pen.initial_phase, initial == Some(1), "{what}: initial phase");
+            if flat == Some(f64::INFINITY) {
+                assert!(sel.iter().all(|v| *v == f64::INFINITY), "{what}: {sel:?}");
+            } else {
+                close(&format!("{what}: penalised costs"), &sel, &expected);
+            }
+            // Independently of the transcription: which weights grew, by the factor.
+            let factor = 1.2f64.powf((mueff / 10.0 / n as f64).min(1.0));
+            for i in 0..n {
+                let (before, after) = (st0.penalty.weights[i], pen.weights[i]);
+                if initial.is_some() {
+                    assert_eq!(after == 0.0, !bounds.is_bounded(i), "{what}: weight {i} = {after}");
+                } else if grows == Some(i) {
+                    assert!((after - factor * before).abs() <= 1e-12 * after, "{what}: weight {i} {before} → {after}");
+                } else {
+                    assert_eq!(after, before, "{what}: weight {i}");
+                }
             }
         }
     }
