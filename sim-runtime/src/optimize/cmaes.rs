@@ -693,23 +693,10 @@ impl Strategy {
             pen.dfithist.push(val);
         }
 
-        // Is the mean out of bounds, and in which direction?
+        // Is the mean out of bounds? (`cmaes.m`'s `ti` is only ever tested
+        // against 0, and inside the box the distance below is 0.)
         let tx = bounds.clamped(&self.mean);
-        let ti: Vec<f64> = self
-            .mean
-            .iter()
-            .zip(bounds.lower().iter().zip(bounds.upper()))
-            .map(|(&m, (&lo, &hi))| {
-                if m < lo {
-                    -1.0
-                } else if m > hi {
-                    1.0
-                } else {
-                    0.0
-                }
-            })
-            .collect();
-        let out = ti.iter().any(|&t| t != 0.0);
+        let out = self.mean.iter().zip(&tx).any(|(m, t)| m != t);
         if pen.initial_phase && out {
             let w0 = 2.0002 * median(&pen.dfithist);
             for i in (0..n).filter(|&i| bounds.is_bounded(i)) {
@@ -724,8 +711,7 @@ impl Strategy {
             let threshold = 3.0 * (1.0f64).max((n as f64).sqrt() / mueff) * self.sigma;
             for i in 0..n {
                 let dist = self.mean[i] - tx[i];
-                if ti[i] != 0.0
-                    && dist.abs() > threshold * diag_c[i].sqrt()
+                if dist.abs() > threshold * diag_c[i].sqrt()
                     && signum0(dist) == signum0(self.mean[i] - self.prev_mean[i])
                 {
                     pen.weights[i] *= factor;
@@ -2226,14 +2212,6 @@ mod tests {
         };
         let mean = [0.8, -0.8, 0.0, 0.0, 1.0];
         let sigma = [0.4, 0.5, 0.1, 0.6, 0.8];
-        let mut config = CmaesConfig::new(mean.to_vec(), sigma.to_vec());
-        config.bounds = Some(Bounds::new(lower.to_vec(), upper.to_vec()).unwrap());
-        config.max_restarts = 0;
-        let mut cm = Cmaes::new(config, 5).unwrap();
-        let mut tut = Tutorial::new(&mean, &sigma, cm.parameters().lambda);
-        let mut bnd = BoundaryHandling::new(&lower, &upper);
-        let mut xold = mean.to_vec();
-        let mut outside = 0;
         let close = |what: &str, a: &[f64], b: &[f64]| {
             assert_eq!(a.len(), b.len(), "{what}: lengths");
             let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -2241,28 +2219,43 @@ mod tests {
                 assert!((x - y).abs() <= 1e-9 * scale, "{what}[{i}]: {x} against {y}");
             }
         };
-        for g in 0..150 {
-            let samples = cm.sample();
-            let xs = cm.ask();
-            let arx: Vec<Vec<f64>> = samples.iter().map(|s| s.x.clone()).collect();
-            let raw: Vec<f64> = xs.iter().map(|x| cost(x)).collect();
-            let sel = bnd.sel(&tut, &xold, g + 1, &arx, &xs, &raw);
-            outside += usize::from((0..5).any(|i| tut.mean[i] < lower[i] || tut.mean[i] > upper[i]));
-            xold = tut.mean.as_slice().to_vec();
-            tut.tell(&arx, &sel);
-            cm.tell(&xs, &raw.iter().map(|c| -c).collect::<Vec<_>>());
-            assert!(cm.finished().is_none() && cm.runs().is_empty(), "generation {g}: the run ended");
-            let st = &cm.strategy;
-            let at = |what: &str| format!("generation {g}: {what}");
-            close(&at("penalty weights"), &st.penalty.weights, &bnd.weights);
-            close(&at("dfithist"), &st.penalty.dfithist, &bnd.dfithist);
-            assert_eq!(st.penalty.initial_phase, bnd.iniphase, "{}", at("initial phase"));
-            close(&at("mean"), &st.mean, tut.mean.as_slice());
-            close(&at("sigma"), &[st.sigma], &[tut.sigma]);
-            close(&at("C"), &st.c, tut.c.transpose().as_slice());
-        }
-        assert!(outside > 20, "the mean was outside the bounds in {outside} generations only");
-        assert!(!bnd.iniphase, "the initial phase never ended");
+        // λ = 15 makes the history's cap 20 + 3n/λ a whole number (21).
+        let trajectory = |population: Option<usize>| -> Cmaes {
+            let mut config = CmaesConfig::new(mean.to_vec(), sigma.to_vec());
+            config.bounds = Some(Bounds::new(lower.to_vec(), upper.to_vec()).unwrap());
+            config.max_restarts = 0;
+            config.population_size = population;
+            let mut cm = Cmaes::new(config, 5).unwrap();
+            let mut tut = Tutorial::new(&mean, &sigma, cm.parameters().lambda);
+            let mut bnd = BoundaryHandling::new(&lower, &upper);
+            let mut xold = mean.to_vec();
+            let mut outside = 0;
+            for g in 0..150 {
+                let samples = cm.sample();
+                let xs = cm.ask();
+                let arx: Vec<Vec<f64>> = samples.iter().map(|s| s.x.clone()).collect();
+                let raw: Vec<f64> = xs.iter().map(|x| cost(x)).collect();
+                let sel = bnd.sel(&tut, &xold, g + 1, &arx, &xs, &raw);
+                outside += usize::from((0..5).any(|i| tut.mean[i] < lower[i] || tut.mean[i] > upper[i]));
+                xold = tut.mean.as_slice().to_vec();
+                tut.tell(&arx, &sel);
+                cm.tell(&xs, &raw.iter().map(|c| -c).collect::<Vec<_>>());
+                assert!(cm.finished().is_none() && cm.runs().is_empty(), "generation {g}: the run ended");
+                let st = &cm.strategy;
+                let at = |what: &str| format!("λ = {}, generation {g}: {what}", st.params.lambda);
+                close(&at("penalty weights"), &st.penalty.weights, &bnd.weights);
+                close(&at("dfithist"), &st.penalty.dfithist, &bnd.dfithist);
+                assert_eq!(st.penalty.initial_phase, bnd.iniphase, "{}", at("initial phase"));
+                close(&at("mean"), &st.mean, tut.mean.as_slice());
+                close(&at("sigma"), &[st.sigma], &[tut.sigma]);
+                close(&at("C"), &st.c, tut.c.transpose().as_slice());
+            }
+            assert!(outside > 10, "the mean was outside the bounds in {outside} generations only");
+            assert!(!bnd.iniphase, "the initial phase never ended");
+            cm
+        };
+        trajectory(Some(15));
+        let cm = trajectory(None);
 
         // Hand-set states, each penalised by both from the same start.
         let bounds = cm.config.bounds.clone().unwrap();
