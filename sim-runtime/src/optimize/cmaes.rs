@@ -2255,87 +2255,89 @@ mod tests {
             cm
         };
         trajectory(Some(15));
-        let cm = trajectory(None);
-
-        // Hand-set states, each penalised by both from the same start.
-        let bounds = cm.config.bounds.clone().unwrap();
-        let n = 5;
-        let st0 = cm.strategy.clone();
-        let mueff = st0.params.mueff;
-        // The distance beyond which the weights grow, per coordinate.
-        let far = |i: usize| 3.0 * (1.0f64).max((n as f64).sqrt() / mueff) * st0.sigma * st0.c[i * n + i].sqrt();
-        type Edit<'a> = Box<dyn Fn(&mut Strategy) + 'a>;
-        let out = |i: usize, times: f64, moving: f64| -> Edit<'_> {
-            Box::new(move |st: &mut Strategy| {
-                let side = if upper[i].is_finite() { 1.0 } else { -1.0 };
-                let edge = if side > 0.0 { upper[i] } else { lower[i] };
-                st.mean[i] = edge + side * times * far(i);
-                st.prev_mean[i] = st.mean[i] - side * moving * far(i);
-            })
-        };
-        // (what, edit, initial phase at this iteration, all costs equal to, the weight that grows)
-        let cases: Vec<(&str, Edit<'_>, Option<u64>, Option<f64>, Option<usize>)> = vec![
-            ("far above the upper bound, moving away", out(0, 2.0, 0.5), None, None, Some(0)),
-            ("far above, moving back", out(0, 2.0, -0.5), None, None, None),
-            ("far above, standing still", out(0, 2.0, 0.0), None, None, None),
-            ("above, within the distance", out(0, 0.8, 0.5), None, None, None),
-            ("far below the lower bound, moving away", out(1, 3.0, 1.0), None, None, Some(1)),
-            ("far out of a box bounded on both sides", out(4, 1.5, 0.2), None, None, Some(4)),
-            ("the initial phase at generation 2", out(2, 0.1, 0.1), Some(1), None, None),
-            ("the initial phase ending at generation 3", out(2, 0.1, 0.1), Some(2), None, None),
-            ("a flat generation", out(0, 2.0, 0.5), None, Some(7.0), Some(0)),
-            ("failures only", out(1, 3.0, 1.0), None, Some(f64::INFINITY), Some(1)),
-        ];
-        for (what, edit, initial, flat, grows) in cases {
-            let mut c = cm.clone();
-            edit(&mut c.strategy);
-            if let Some(iteration) = initial {
-                c.strategy.penalty.initial_phase = true;
-                c.strategy.penalty.weights = vec![0.0; n];
-                c.strategy.iteration = iteration;
-            }
-            let st = c.strategy.clone();
-            let samples = c.sample();
-            let arx: Vec<Vec<f64>> = samples.iter().map(|s| s.x.clone()).collect();
-            let arxvalid: Vec<Vec<f64>> = samples.iter().map(|s| s.feasible.clone()).collect();
-            let raw: Vec<f64> = match flat {
-                Some(v) => vec![v; arx.len()],
-                None => arxvalid.iter().map(|x| cost(x)).collect(),
+        // λ = 4 puts √n/μ_eff above 1 in the distance's factor.
+        for cm in [trajectory(Some(4)), trajectory(None)] {
+            // Hand-set states, each penalised by both from the same start.
+            let bounds = cm.config.bounds.clone().unwrap();
+            let n = 5;
+            let st0 = cm.strategy.clone();
+            let mueff = st0.params.mueff;
+            // The distance beyond which the weights grow, per coordinate.
+            let far = |i: usize| 3.0 * (1.0f64).max((n as f64).sqrt() / mueff) * st0.sigma * st0.c[i * n + i].sqrt();
+            type Edit<'a> = Box<dyn Fn(&mut Strategy) + 'a>;
+            let out = |i: usize, times: f64, moving: f64| -> Edit<'_> {
+                Box::new(move |st: &mut Strategy| {
+                    let side = if upper[i].is_finite() { 1.0 } else { -1.0 };
+                    let edge = if side > 0.0 { upper[i] } else { lower[i] };
+                    st.mean[i] = edge + side * times * far(i);
+                    st.prev_mean[i] = st.mean[i] - side * moving * far(i);
+                })
             };
-            let mut tut = Tutorial::new(&st.mean, &sigma, st.params.lambda);
-            tut.sigma = st.sigma;
-            tut.c = nalgebra::DMatrix::from_row_slice(n, n, &st.c);
-            let mut bnd = BoundaryHandling {
-                lower: lower.to_vec(),
-                upper: upper.to_vec(),
-                weights: st.penalty.weights.clone(),
-                dfithist: st.penalty.dfithist.clone(),
-                validfitval: st.penalty.valid,
-                iniphase: st.penalty.initial_phase,
-            };
-            let expected = bnd.sel(&tut, &st.prev_mean, st.iteration as i32 + 1, &arx, &arxvalid, &raw);
-            let mut sel = raw.clone();
-            c.strategy.penalize(&bounds, &samples, &raw, &mut sel);
-            let pen = &c.strategy.penalty;
-            close(&format!("{what}: weights"), &pen.weights, &bnd.weights);
-            close(&format!("{what}: dfithist"), &pen.dfithist, &bnd.dfithist);
-            assert_eq!(pen.initial_phase, bnd.iniphase, "{what}: initial phase");
-            assert_eq!(pen.initial_phase, initial == Some(1), "{what}: initial phase");
-            if flat == Some(f64::INFINITY) {
-                assert!(sel.iter().all(|v| *v == f64::INFINITY), "{what}: {sel:?}");
-            } else {
-                close(&format!("{what}: penalised costs"), &sel, &expected);
-            }
-            // Independently of the transcription: which weights grew, by the factor.
-            let factor = 1.2f64.powf((mueff / 10.0 / n as f64).min(1.0));
-            for i in 0..n {
-                let (before, after) = (st0.penalty.weights[i], pen.weights[i]);
-                if initial.is_some() {
-                    assert_eq!(after == 0.0, !bounds.is_bounded(i), "{what}: weight {i} = {after}");
-                } else if grows == Some(i) {
-                    assert!((after - factor * before).abs() <= 1e-12 * after, "{what}: weight {i} {before} → {after}");
+            // (what, edit, initial phase at this iteration, all costs equal to, the weight that grows)
+            let cases: Vec<(&str, Edit<'_>, Option<u64>, Option<f64>, Option<usize>)> = vec![
+                ("far above the upper bound, moving away", out(0, 2.0, 0.5), None, None, Some(0)),
+                ("far above, moving back", out(0, 2.0, -0.5), None, None, None),
+                ("far above, standing still", out(0, 2.0, 0.0), None, None, None),
+                ("above, within the distance", out(0, 0.8, 0.5), None, None, None),
+                ("far below the lower bound, moving away", out(1, 3.0, 1.0), None, None, Some(1)),
+                ("far out of a box bounded on both sides", out(4, 1.5, 0.2), None, None, Some(4)),
+                ("the initial phase at generation 2", out(2, 0.1, 0.1), Some(1), None, None),
+                ("the initial phase ending at generation 3", out(2, 0.1, 0.1), Some(2), None, None),
+                ("a flat generation", out(0, 2.0, 0.5), None, Some(7.0), Some(0)),
+                ("failures only", out(1, 3.0, 1.0), None, Some(f64::INFINITY), Some(1)),
+            ];
+            for (what, edit, initial, flat, grows) in cases {
+                let mut c = cm.clone();
+                edit(&mut c.strategy);
+                if let Some(iteration) = initial {
+                    c.strategy.penalty.initial_phase = true;
+                    c.strategy.penalty.weights = vec![0.0; n];
+                    c.strategy.iteration = iteration;
+                }
+                let st = c.strategy.clone();
+                let samples = c.sample();
+                let arx: Vec<Vec<f64>> = samples.iter().map(|s| s.x.clone()).collect();
+                let arxvalid: Vec<Vec<f64>> = samples.iter().map(|s| s.feasible.clone()).collect();
+                let raw: Vec<f64> = match flat {
+                    Some(v) => vec![v; arx.len()],
+                    None => arxvalid.iter().map(|x| cost(x)).collect(),
+                };
+                let mut tut = Tutorial::new(&st.mean, &sigma, st.params.lambda);
+                tut.sigma = st.sigma;
+                tut.c = nalgebra::DMatrix::from_row_slice(n, n, &st.c);
+                let mut bnd = BoundaryHandling {
+                    lower: lower.to_vec(),
+                    upper: upper.to_vec(),
+                    weights: st.penalty.weights.clone(),
+                    dfithist: st.penalty.dfithist.clone(),
+                    validfitval: st.penalty.valid,
+                    iniphase: st.penalty.initial_phase,
+                };
+                let expected = bnd.sel(&tut, &st.prev_mean, st.iteration as i32 + 1, &arx, &arxvalid, &raw);
+                let mut sel = raw.clone();
+                c.strategy.penalize(&bounds, &samples, &raw, &mut sel);
+                let pen = &c.strategy.penalty;
+                let what = format!("λ = {}, {what}", st.params.lambda);
+                close(&format!("{what}: weights"), &pen.weights, &bnd.weights);
+                close(&format!("{what}: dfithist"), &pen.dfithist, &bnd.dfithist);
+                assert_eq!(pen.initial_phase, bnd.iniphase, "{what}: initial phase");
+                assert_eq!(pen.initial_phase, initial == Some(1), "{what}: initial phase");
+                if flat == Some(f64::INFINITY) {
+                    assert!(sel.iter().all(|v| *v == f64::INFINITY), "{what}: {sel:?}");
                 } else {
-                    assert_eq!(after, before, "{what}: weight {i}");
+                    close(&format!("{what}: penalised costs"), &sel, &expected);
+                }
+                // Independently of the transcription: which weights grew, by the factor.
+                let factor = 1.2f64.powf((mueff / 10.0 / n as f64).min(1.0));
+                for i in 0..n {
+                    let (before, after) = (st0.penalty.weights[i], pen.weights[i]);
+                    if initial.is_some() {
+                        assert_eq!(after == 0.0, !bounds.is_bounded(i), "{what}: weight {i} = {after}");
+                    } else if grows == Some(i) {
+                        assert!((after - factor * before).abs() <= 1e-12 * after, "{what}: weight {i} {before} → {after}");
+                    } else {
+                        assert_eq!(after, before, "{what}: weight {i}");
+                    }
                 }
             }
         }
