@@ -1382,6 +1382,26 @@ mod tests {
         assert_eq!(cm.sigma(), 2.0);
         assert_eq!(cm.ask().len(), 8);
         assert_eq!(cm.ask(), cm.ask());
+        // Each limit at its edge, on both sides.
+        let with = |edit: &dyn Fn(&mut CmaesConfig)| {
+            let mut c = CmaesConfig::new(vec![0.0; 2], vec![1.0; 2]);
+            edit(&mut c);
+            c.validate()
+        };
+        for (lambda, ok) in [(0, false), (1, false), (2, true), (MAX_POPULATION, true), (MAX_POPULATION + 1, false)] {
+            assert_eq!(with(&|c| c.population_size = Some(lambda)).is_ok(), ok, "population_size {lambda}");
+        }
+        for (growth, ok) in [(0, false), (1, true)] {
+            assert_eq!(with(&|c| c.population_growth = growth).is_ok(), ok, "population_growth {growth}");
+        }
+        for (v, ok) in [(-1e-300, false), (0.0, true), (f64::NAN, false), (f64::INFINITY, true)] {
+            assert_eq!(with(&|c| c.tol_x = v).is_ok(), ok, "tol_x {v}");
+            assert_eq!(with(&|c| c.tol_fun = v).is_ok(), ok, "tol_fun {v}");
+            assert_eq!(with(&|c| c.tol_condition = v).is_ok(), ok, "tol_condition {v}");
+            assert_eq!(with(&|c| c.tol_up_sigma = v).is_ok(), ok, "tol_up_sigma {v}");
+        }
+        // The mean on a bound is inside.
+        assert!(with(&|c| c.bounds = Some(Bounds::uniform(2, 0.0, 1.0).unwrap())).is_ok());
     }
 
     #[test]
@@ -2421,10 +2441,43 @@ mod tests {
         };
         assert_eq!(reason(&short_axis(3), &raw, Some(&ones)).as_deref(), Some("noeffectaxis"));
         assert_eq!(reason(&short_axis(4), &raw, Some(&ones)), None);
+        // The step scales with σ (σ = 1e3 makes it 0.01, above half an ulp
+        // of 1e14), and is added, as in `cmaes.m`: at 2^47, where the ulp
+        // below is half the ulp above, +0.01 is lost and −0.01 is not.
+        let large_sigma = |s: &mut Strategy| {
+            short_axis(3)(s);
+            s.d[0] = 1e-4;
+            s.sigma = 1e3;
+            s.sigma0 = 1e3;
+        };
+        assert_eq!(reason(&large_sigma, &raw, Some(&ones)), None);
+        let power_of_two = |s: &mut Strategy| {
+            s.mean[0] = 2f64.powi(47);
+            s.d[0] = 0.1;
+            s.iteration = 3;
+        };
+        assert_eq!(reason(&power_of_two, &raw, Some(&ones)).as_deref(), Some("noeffectaxis"));
 
         // NoEffectCoord: 0.2σ√C_ii in any one coordinate.
         assert_eq!(reason(&|s| s.mean[1] = 1e17, &raw, Some(&ones)).as_deref(), Some("noeffectcoord"));
         assert_eq!(reason(&|s| s.mean[1] = 1e14, &raw, Some(&ones)), None);
+        // 0.2σ√C_ii with σ and C_ii apart from 1 (half an ulp of 1e14 is 0.0078).
+        let coord = |sigma: f64, c11: f64| {
+            move |s: &mut Strategy| {
+                s.mean[1] = 1e14;
+                s.sigma = sigma;
+                s.c[4] = c11;
+            }
+        };
+        assert_eq!(reason(&coord(1e-3, 4.0), &raw, Some(&ones)).as_deref(), Some("noeffectcoord"));
+        assert_eq!(reason(&coord(1e-3, 1e-4), &raw, Some(&ones)).as_deref(), Some("noeffectcoord"));
+        assert_eq!(reason(&coord(0.1, 1.0), &raw, Some(&ones)), None);
+        // Added, not subtracted: at 2^47, +0.01 is lost and −0.01 is not.
+        let power_of_two = |s: &mut Strategy| {
+            s.mean[1] = 2f64.powi(47);
+            s.sigma = 0.05;
+        };
+        assert_eq!(reason(&power_of_two, &raw, Some(&ones)).as_deref(), Some("noeffectcoord"));
 
         // ConditionCov: the largest eigenvalue over the smallest, wherever they are.
         assert_eq!(reason(none, &raw, Some(&[2.0, 1.5e4, 1.0])).as_deref(), Some("conditioncov"));
@@ -2434,6 +2487,7 @@ mod tests {
         // TolUpSigma: σ/σ₀ against tol_up_sigma·√λ_max.
         assert_eq!(reason(&|s| s.sigma = 25.0, &raw, Some(&[1.0, 4.0, 1.0])).as_deref(), Some("tolupsigma"));
         assert_eq!(reason(&|s| s.sigma = 19.0, &raw, Some(&[1.0, 4.0, 1.0])), None);
+        assert_eq!(reason(&|s| s.sigma = 20.0, &raw, Some(&[1.0, 4.0, 1.0])), None, "at the threshold");
         let larger_start = |s: &mut Strategy| {
             s.sigma = 25.0;
             s.sigma0 = 2.0;
@@ -2462,5 +2516,10 @@ mod tests {
         let w = (0.3 * len as f64).ceil() as usize;
         let middle: Vec<f64> = (0..len).map(|i| if i < w { 10.0 } else if i < len - w { 20.0 } else { 9.0 }).collect();
         assert_eq!(reason(&histories(middle.clone(), middle), &raw, Some(&ones)), None);
+        // The medians of the two 30 % windows, not their end entries.
+        let ends: Vec<f64> = (0..len)
+            .map(|i| if i == 0 { 5.0 } else if i == len - 1 { 12.0 } else if i < w { 10.0 } else { 9.0 })
+            .collect();
+        assert_eq!(reason(&histories(ends.clone(), ends), &raw, Some(&ones)), None);
     }
 }
