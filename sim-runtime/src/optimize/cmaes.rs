@@ -1964,6 +1964,11 @@ mod tests {
         pc: nalgebra::DVector<f64>,
         ps: nalgebra::DVector<f64>,
         g: i32,
+        /// Generations whose h_σ was 0 (the evolution path too long).
+        stalled: usize,
+        /// The first generation's normalised |p_σ|/χ_n over h_σ's
+        /// threshold, and h_σ.
+        first: (f64, bool),
     }
 
     impl Tutorial {
@@ -1996,6 +2001,8 @@ mod tests {
                 pc: nalgebra::DVector::zeros(mean.len()),
                 ps: nalgebra::DVector::zeros(mean.len()),
                 g: 0,
+                stalled: 0,
+                first: (0.0, false),
             }
         }
 
@@ -2017,6 +2024,11 @@ mod tests {
             self.g += 1;
             let hsig = self.ps.norm() / (1.0 - (1.0 - self.cs).powi(2 * self.g)).sqrt() / self.chin
                 < 1.4 + 2.0 / (n as f64 + 1.0);
+            self.stalled += usize::from(!hsig);
+            if self.g == 1 {
+                let threshold = 1.4 + 2.0 / (n as f64 + 1.0);
+                self.first = (self.ps.norm() / (1.0 - (1.0 - self.cs).powi(2)).sqrt() / self.chin / threshold, hsig);
+            }
             let hsig = if hsig { 1.0 } else { 0.0 };
             self.pc = &self.pc * (1.0 - self.cc) + &y * (hsig * (self.cc * (2.0 - self.cc) * self.mueff).sqrt());
             let c1a = self.c1 - (1.0 - hsig) * self.c1 * self.cc * (2.0 - self.cc);
@@ -2036,8 +2048,11 @@ mod tests {
 
     /// Generation after generation, the strategy's mean, step size, paths
     /// and covariance are the tutorial's (to rounding), from an anisotropic
-    /// start, on a rotated ellipsoid and on a terraced sphere whose ties
-    /// and flat generations exercise the ranking and the flat-fitness rule.
+    /// start, on a rotated ellipsoid, on a terraced sphere whose ties
+    /// and flat generations exercise the ranking and the flat-fitness rule,
+    /// and on a linear slope, where the evolution path grows long enough
+    /// that h_σ stops the rank-one update in some generations and not in
+    /// others.
     #[test]
     fn each_generation_is_the_tutorials_update() {
         fn rotated_ellipsoid(x: &[f64]) -> f64 {
@@ -2053,12 +2068,18 @@ mod tests {
         fn terraced(x: &[f64]) -> f64 {
             (4.0 * sphere(x)).floor()
         }
-        for (f, generations) in [(rotated_ellipsoid as fn(&[f64]) -> f64, 150), (terraced, 40)] {
+        fn slope(x: &[f64]) -> f64 {
+            x.iter().enumerate().map(|(i, v)| (i + 1) as f64 * v).sum()
+        }
+        // Runs both for `generations` from `seed`, comparing every
+        // generation; returns the tutorial and the number of flat ones.
+        let follow = |f: fn(&[f64]) -> f64, generations: usize, seed: u64, population_size: Option<usize>| {
             let mean = [1.0, -2.0, 0.5, 3.0, -1.0];
             let sigma = [0.5, 1.0, 0.25, 0.8, 0.6];
             let mut config = CmaesConfig::new(mean.to_vec(), sigma.to_vec());
             config.max_restarts = 0;
-            let mut cm = Cmaes::new(config, 11).unwrap();
+            config.population_size = population_size;
+            let mut cm = Cmaes::new(config, seed).unwrap();
             let mut tut = Tutorial::new(&mean, &sigma, cm.parameters().lambda);
             let mut flat = 0;
             for g in 0..generations {
@@ -2070,12 +2091,12 @@ mod tests {
                 flat += usize::from(sorted[0] == sorted[(0.1 + xs.len() as f64 / 4.0).ceil() as usize]);
                 tut.tell(&xs, &costs);
                 cm.tell(&xs, &scores);
-                assert!(cm.finished().is_none() && cm.runs().is_empty(), "generation {g}: the run ended");
+                assert!(cm.finished().is_none() && cm.runs().is_empty(), "seed {seed}, generation {g}: the run ended");
                 let st = &cm.strategy;
                 let close = |what: &str, a: &[f64], b: &[f64]| {
                     let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
                     for (i, (x, y)) in a.iter().zip(b).enumerate() {
-                        assert!((x - y).abs() <= 1e-9 * scale, "generation {g}: {what}[{i}] {x} against {y}");
+                        assert!((x - y).abs() <= 1e-9 * scale, "seed {seed}, generation {g}: {what}[{i}] {x} against {y}");
                     }
                 };
                 close("mean", &st.mean, tut.mean.as_slice());
@@ -2084,10 +2105,21 @@ mod tests {
                 close("pc", &st.pc, tut.pc.as_slice());
                 close("C", &st.c, tut.c.transpose().as_slice());
             }
-            if generations == 40 {
-                assert!(flat > 0, "no flat generation: the rule went untested");
-            }
-        }
+            (tut, flat)
+        };
+        follow(rotated_ellipsoid, 150, 11, None);
+        let (_, flat) = follow(terraced, 40, 11, None);
+        assert!(flat > 0, "no flat generation: the rule went untested");
+        let (tut, _) = follow(slope, 40, 11, None);
+        assert!(tut.stalled > 0 && tut.stalled < 40, "h_σ was 0 in {} of 40 generations", tut.stalled);
+        // h_σ's normaliser √(1 − (1 − c_σ)^(2g)) matters in the first
+        // generations: on the slope from many seeds, with λ = 24 (whose
+        // larger selected mean step brings |p_σ| near the threshold), the
+        // first generation's h_σ must come out both ways, its
+        // near-threshold cases included.
+        let first: Vec<(f64, bool)> = (0..24).map(|seed| follow(slope, 1, seed, Some(24)).0.first).collect();
+        assert!(first.iter().any(|f| f.1) && first.iter().any(|f| !f.1), "first generations' h_σ {first:?}");
+        assert!(first.iter().any(|f| !f.1 && f.0 < 1.1), "no first generation's normalised |p_σ|/χ_n just over the threshold: {first:?}");
     }
 
     /// `cmaes.m`'s "handle boundaries" block (version 3.61, default
@@ -2361,6 +2393,98 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Each restart follows its regime's rule, from hand-set histories: a
+    /// BIPOP small run when the small runs have used fewer evaluations, with
+    /// λ_s = ⌊λ_def (λ_l / (2 λ_def))^(U²)⌋ and σ₀·10^(−2U) from the stream's
+    /// U; a large run on a tie, λ doubled; the run count against
+    /// `max_restarts` at its edge; the restart mean uniform in the bounds
+    /// where both are finite and the configured mean elsewhere.
+    #[test]
+    fn each_restart_follows_its_regimes_rule() {
+        let bounds = Bounds::new(vec![-2.0, 0.0, f64::NEG_INFINITY], vec![3.0, f64::INFINITY, 1.0]).unwrap();
+        let mut config = CmaesConfig::new(vec![0.5, 1.5, -0.5], vec![0.2, 0.4, 0.1]);
+        config.bounds = Some(bounds);
+        config.restart_regime = RestartRegime::Bipop;
+        config.max_restarts = 3;
+        let base = Cmaes::new(config.clone(), 9).unwrap();
+        let default = base.parameters().lambda;
+        let run = |start: u64, end: u64, population_size: usize, small: bool| RunSummary {
+            start_generation: start,
+            end_generation: end,
+            population_size,
+            reason: "tolfun".into(),
+            small,
+        };
+        let after = |runs: Vec<RunSummary>, config: &CmaesConfig| {
+            let mut cm = Cmaes::new(config.clone(), 9).unwrap();
+            cm.generation = runs.last().unwrap().end_generation;
+            cm.runs = runs;
+            cm.restart("tolfun");
+            cm
+        };
+        // The restart mean: one uniform draw per coordinate from the
+        // restart stream, used where both bounds are finite.
+        let expected_mean = |cm: &Cmaes| {
+            let mut rng = stream(9, cm.generation, PURPOSE_RESTART, cm.runs.len() as u64);
+            let u: Vec<f64> = (0..3).map(|_| rng.random::<f64>()).collect();
+            vec![-2.0 + 5.0 * u[0], 1.5, -0.5]
+        };
+
+        // Four large runs (λ up to 8·λ_def), no small one yet: small runs, for
+        // several draws of U.
+        let mut larger = 0;
+        for end in 200..212 {
+            let history = vec![
+                run(0, 100, default, false),
+                run(100, 150, 2 * default, false),
+                run(150, 175, 4 * default, false),
+                run(175, end, 8 * default, false),
+            ];
+            let cm = after(history, &config);
+            let u = stream(9, end, PURPOSE_BIPOP, 4).random::<f64>();
+            let lambda = ((default as f64 * 4f64.powf(u * u)).floor() as usize).max(default);
+            larger += usize::from(lambda > default);
+            assert!(cm.small && cm.finished.is_none(), "generation {end}");
+            assert_eq!(cm.strategy.params.lambda, lambda, "generation {end}: U = {u}");
+            let sigma0 = 0.4 * 10f64.powf(-2.0 * u);
+            assert!((cm.strategy.sigma0 - sigma0).abs() <= 1e-15 * sigma0, "generation {end}: σ₀ {} against {sigma0}", cm.strategy.sigma0);
+            assert_eq!(cm.strategy.sigma, cm.strategy.sigma0);
+            assert_eq!(cm.run_start, end);
+            assert_eq!(cm.strategy.mean, expected_mean(&cm), "generation {end}");
+        }
+        assert!(larger >= 3, "only {larger} draws gave a small run above λ_def");
+
+        // Small runs used as many evaluations as the large ones: a large run.
+        let cm = after(vec![run(0, 100, default, false), run(100, 200, default, true)], &config);
+        assert!(!cm.small && cm.finished.is_none());
+        assert_eq!(cm.strategy.params.lambda, 2 * default);
+        assert_eq!(cm.strategy.sigma0, 0.4);
+        assert_eq!(cm.strategy.mean, expected_mean(&cm));
+
+        // IPOP: three large runs ended, three restarts allowed: a fourth run;
+        // after the fourth, finished.
+        let mut ipop = config.clone();
+        ipop.restart_regime = RestartRegime::Ipop;
+        ipop.restart_mean = RestartMean::Initial;
+        let three: Vec<RunSummary> = (0..3).map(|k| run(10 * k, 10 * k + 10, default << k, false)).collect();
+        let cm = after(three.clone(), &ipop);
+        assert!(cm.finished.is_none());
+        assert_eq!(cm.strategy.params.lambda, 8 * default);
+        assert_eq!(cm.strategy.mean, vec![0.5, 1.5, -0.5], "RestartMean::Initial");
+        let mut four = three;
+        four.push(run(30, 40, 8 * default, false));
+        let cm = after(four, &ipop);
+        assert_eq!(cm.finished.as_deref(), Some(format!("tolfun (run 4 of 4, λ = {})", 8 * default).as_str()));
+        // Small runs do not count: BIPOP with the same four large runs and
+        // more small evaluations than large ones finishes too, and with
+        // three large ones goes on.
+        let mut many_small: Vec<RunSummary> = (0..3).map(|k| run(10 * k, 10 * k + 10, default << k, false)).collect();
+        many_small.push(run(30, 1000, default, true));
+        let cm = after(many_small, &config);
+        assert!(cm.finished.is_none() && !cm.small);
+        assert_eq!(cm.strategy.params.lambda, 8 * default);
     }
 
     /// Each termination criterion fires at its definition's threshold and
