@@ -486,20 +486,9 @@ impl Strategy {
             return Err("strategy.params.weights: empty".into());
         }
         check_vector("strategy.params.weights", &p.weights, p.mu)?;
-        if let Some(i) = p.weights.iter().position(|w| *w <= 0.0) {
-            return Err(format!(
-                "strategy.params.weights[{i}]: {:?} is not positive",
-                p.weights[i]
-            ));
-        }
-        let total: f64 = p.weights.iter().sum();
-        if (total - 1.0).abs() > 1e-9 {
-            return Err(format!(
-                "strategy.params.weights: sum to {total:?}, not 1"
-            ));
-        }
-        // Every run uses the defaults for (n, λ); compared with a tolerance
-        // because `ln` and `sqrt` may round differently on another platform.
+        // Every run uses the defaults for (n, λ) (positive, summing to 1);
+        // compared with a tolerance because `ln` and `sqrt` may round
+        // differently on another platform.
         let reference = StrategyParameters::new(n, p.lambda);
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs();
         for (i, (&w, &r)) in p.weights.iter().zip(&reference.weights).enumerate() {
@@ -1200,10 +1189,15 @@ impl Optimizer for Cmaes {
             }
             end = r.end_generation;
         }
-        if large_runs > u64::from(config.max_restarts) + 1 {
+        // `restart` starts another large run only while at most
+        // `max_restarts` have ended: one under way is the next, so it counts
+        // too. A small run (BIPOP) may follow the last large one.
+        let allowed = u64::from(config.max_restarts) + 1;
+        let counted = large_runs + u64::from(self.finished.is_none() && !self.small);
+        if counted > allowed {
             return Err(format!(
-                "runs: {large_runs} large-population runs, more than config.max_restarts + 1 = {}",
-                u64::from(config.max_restarts) + 1
+                "runs: {large_runs} large-population runs ended{}, more than config.max_restarts + 1 = {allowed}",
+                if counted > large_runs { " and another under way" } else { "" }
             ));
         }
         if self.small && (ipop || self.runs.is_empty()) {
@@ -1410,6 +1404,13 @@ mod tests {
         assert_eq!(percentile(&v, 25.0), 1.5);
         assert_eq!(percentile(&v, 75.0), 3.5);
         assert_eq!(percentile(&v, 10.0), 1.0);
+        // Knots at 12.5, 37.5, 62.5, 87.5; clamped outside them.
+        assert_eq!(percentile(&v, 12.5), 1.0);
+        assert!((percentile(&v, 30.0) - 1.7).abs() < 1e-15);
+        assert_eq!(percentile(&v, 50.0), 2.5);
+        assert_eq!(percentile(&v, 87.5), 4.0);
+        assert_eq!(percentile(&v, 90.0), 4.0);
+        assert_eq!(percentile(&v, 100.0), 4.0);
         assert_eq!(percentile(&[5.0], 75.0), 5.0);
         assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
         assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
@@ -1831,6 +1832,154 @@ mod tests {
         });
         check("state.failures", &|s| s["failures"] = json!(s["evaluations"].as_u64().unwrap() + 1));
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The checkpoint checks at their limits: the penalty history full (its
+    /// cap accepted, one entry more refused), its entries and the penalty
+    /// weights non-negative numbers, the strategy weights within 1e-9
+    /// (relative) of the defaults, and B·D²·Bᵀ = C to 1e-6 of C's largest
+    /// entry, wherever that entry is.
+    #[test]
+    fn checkpoint_checks_at_their_limits() {
+        use crate::optimize::runner::testing::{assert_invalid, resume_json, temp_dir};
+        use serde_json::{json, Value};
+        let dir = temp_dir("cmaes-limits");
+        // 40 generations into the second run: the penalty history is full.
+        let original = cmaes_checkpoint(&dir, RestartRegime::Ipop, 40);
+        let lambda = original["optimizer"]["strategy"]["params"]["lambda"].as_u64().unwrap();
+        let cap = (20.0 + 3.0 * 4.0 / lambda as f64).ceil() as usize;
+        let history = original["optimizer"]["strategy"]["penalty"]["dfithist"].as_array().unwrap().len();
+        assert_eq!(history, cap, "λ = {lambda}");
+        let accepted = |edit: &dyn Fn(&mut Value)| {
+            let mut json = original.clone();
+            edit(&mut json["optimizer"]);
+            if let Err(e) = resume_json::<Cmaes>(&json, &dir.join("edited.json")) {
+                panic!("a valid edit was refused: {e}");
+            }
+        };
+        let check = |field: &str, edit: &dyn Fn(&mut Value)| {
+            assert_invalid::<Cmaes>(&original, &dir, field, |j| edit(&mut j["optimizer"]));
+        };
+        let float = |x: f64| json!(format!("{x:?}"));
+        accepted(&|_| {});
+
+        check("optimizer.strategy.penalty.dfithist", &|o| {
+            let h = o["strategy"]["penalty"]["dfithist"].as_array_mut().unwrap();
+            h.push(h[0].clone());
+        });
+        check("optimizer.strategy.penalty.dfithist[3]", &|o| o["strategy"]["penalty"]["dfithist"][3] = json!("NaN"));
+        check("optimizer.strategy.penalty.dfithist[3]", &|o| o["strategy"]["penalty"]["dfithist"][3] = json!("-1e-300"));
+        check("optimizer.strategy.penalty.weights[1]", &|o| o["strategy"]["penalty"]["weights"][1] = json!("NaN"));
+        check("optimizer.strategy.penalty.weights[1]", &|o| o["strategy"]["penalty"]["weights"][1] = json!("-0.5"));
+
+        let scaled_weight = |o: &mut Value, factor: f64| {
+            let w: f64 = o["strategy"]["params"]["weights"][0].as_str().unwrap().parse().unwrap();
+            o["strategy"]["params"]["weights"][0] = float(w * factor);
+        };
+        accepted(&|o| scaled_weight(o, 1.0 + 5e-10));
+        check("optimizer.strategy.params.weights[0]", &|o| scaled_weight(o, 1.0 + 2e-9));
+
+        // B = I, D² = diag C, and c[0] set apart from D₀²: with C's largest
+        // entry 1, an error of 1e-8 in c[0] is within 1e-6 of it; with every
+        // entry 1e-4, it is not.
+        let diagonal = |o: &mut Value, diag: [f64; 4], c0: f64| {
+            let mut c = vec![float(0.0); 16];
+            let mut b = c.clone();
+            for i in 0..4 {
+                c[5 * i] = float(diag[i]);
+                b[5 * i] = float(1.0);
+            }
+            c[0] = float(c0);
+            o["strategy"]["c"] = json!(c);
+            o["strategy"]["b"] = json!(b);
+            o["strategy"]["d"] = json!(diag.iter().map(|v| float(v.sqrt())).collect::<Vec<_>>());
+        };
+        accepted(&|o| diagonal(o, [1e-4, 1e-4, 1e-4, 1.0], 1e-4));
+        accepted(&|o| diagonal(o, [1e-4, 1e-4, 1e-4, 1.0], 1e-4 + 1e-8));
+        accepted(&|o| diagonal(o, [1e-4; 4], 1e-4 + 1e-11));
+        check("optimizer.strategy.c[0]", &|o| diagonal(o, [1e-4; 4], 1e-4 + 1e-8));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A checkpoint's restart records: a finished optimiser's last run as it
+    /// ended, the large runs against `max_restarts` on either side of its
+    /// limit (the run under way counted, a small one not), and no small run
+    /// first.
+    #[test]
+    fn restart_records_of_a_checkpoint_are_checked() {
+        use crate::optimize::runner::testing::{assert_invalid, load, resume_json, temp_dir};
+        use serde_json::{json, Value};
+        let dir = temp_dir("cmaes-runs");
+        let accepted = |original: &Value, edit: &dyn Fn(&mut Value)| {
+            let mut json = original.clone();
+            edit(&mut json["optimizer"]);
+            if let Err(e) = resume_json::<Cmaes>(&json, &dir.join("edited.json")) {
+                panic!("a valid checkpoint was refused: {e}");
+            }
+        };
+        let check = |original: &Value, field: &str, edit: &dyn Fn(&mut Value)| {
+            assert_invalid::<Cmaes>(original, &dir, field, |j| edit(&mut j["optimizer"]));
+        };
+        let max_restarts = |m: u32| move |o: &mut Value| o["config"]["max_restarts"] = json!(m);
+        let plus_one = |key: &'static str| move |o: &mut Value| o[key] = json!(o[key].as_u64().unwrap() + 1);
+
+        // Finished after two large runs, with max_restarts = 1.
+        let mut c = CmaesConfig::in_bounds(Bounds::uniform(4, -5.12, 5.12).unwrap()).unwrap();
+        c.tol_fun = 1e-4;
+        c.max_restarts = 1;
+        let path = dir.join("finished.json");
+        Runner::new(Cmaes::new(c, 3).unwrap())
+            .with_direction(Direction::Minimize)
+            .with_checkpoint(&path)
+            .run(|x: &[f64]| Some(rastrigin(x)))
+            .unwrap();
+        let finished = load(&path);
+        assert!(finished["optimizer"]["finished"].is_string(), "{}", finished["optimizer"]["finished"]);
+        assert_eq!(finished["optimizer"]["runs"].as_array().unwrap().len(), 2);
+        accepted(&finished, &|_| {});
+        check(&finished, "optimizer.runs: 2 large-population runs ended,", &max_restarts(0));
+        check(&finished, "optimizer.run_start, generation", &plus_one("run_start"));
+        check(&finished, "optimizer.run_start, generation", &plus_one("generation"));
+
+        // Under way: one large run ended, the second running, which
+        // max_restarts = 0 would not have started.
+        let ipop = cmaes_checkpoint(&dir, RestartRegime::Ipop, 5);
+        accepted(&ipop, &max_restarts(1));
+        check(&ipop, "optimizer.runs: 1 large-population runs ended and another under way,", &max_restarts(0));
+
+        // BIPOP, a small run after the first large one: allowed with
+        // max_restarts = 0 (small runs do not count); never first.
+        let bipop = cmaes_checkpoint(&dir, RestartRegime::Bipop, 5);
+        assert!(bipop["optimizer"]["small"].as_bool().unwrap());
+        accepted(&bipop, &max_restarts(0));
+        check(&bipop, "optimizer.runs[0].small", &|o| o["runs"][0]["small"] = json!(true));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The history lengths are `cmaes.m`'s, worked out by hand: TolFun's
+    /// 10 + ⌈30n/λ⌉, stagnation's 120 + ⌈30n/λ⌉ growing as ⌈0.2·g⌉ up to
+    /// 20 000, the penalty's ⌈20 + 3n/λ⌉.
+    #[test]
+    fn history_lengths_are_cmaes_ms() {
+        let strategy = |n: usize, lambda: usize| {
+            let mut config = CmaesConfig::new(vec![0.0; n], vec![1.0; n]);
+            config.population_size = Some(lambda);
+            Cmaes::new(config, 1).unwrap().strategy
+        };
+        // n = 3, λ = 7: 30n/λ = 12.86, 3n/λ = 1.29.
+        let s = strategy(3, 7);
+        assert_eq!((s.fun_hist_len(), s.stagnation_min_len(), s.dfithist_cap()), (23, 133, 22));
+        assert_eq!(s.stagnation_window(0), 133);
+        assert_eq!(s.stagnation_window(665), 133);
+        assert_eq!(s.stagnation_window(666), 134);
+        assert_eq!(s.stagnation_window(1000), 200);
+        assert_eq!(s.stagnation_window(100_001), 20_000);
+        // n = 5, λ = 15: whole numbers (30n/λ = 10, 3n/λ = 1).
+        let s = strategy(5, 15);
+        assert_eq!((s.fun_hist_len(), s.stagnation_min_len(), s.dfithist_cap()), (20, 130, 21));
+        // n = 10, λ = 4: 30n/λ = 75, 3n/λ = 7.5.
+        let s = strategy(10, 4);
+        assert_eq!((s.fun_hist_len(), s.stagnation_min_len(), s.dfithist_cap()), (85, 195, 28));
     }
 
     /// A checkpoint of another optimiser type is a `Json` error, one of a
@@ -2332,6 +2481,7 @@ mod tests {
                 ("far above, standing still", out(0, 2.0, 0.0), None, None, None),
                 ("above, within the distance", out(0, 0.8, 0.5), None, None, None),
                 ("far below the lower bound, moving away", out(1, 3.0, 1.0), None, None, Some(1)),
+                ("far below, standing still", out(1, 3.0, 0.0), None, None, None),
                 ("far out of a box bounded on both sides", out(4, 1.5, 0.2), None, None, Some(4)),
                 ("the initial phase at generation 2", out(2, 0.1, 0.1), Some(1), None, None),
                 ("the initial phase ending at generation 3", out(2, 0.1, 0.1), Some(2), None, None),
