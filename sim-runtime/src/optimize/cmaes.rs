@@ -1332,6 +1332,26 @@ mod tests {
         runner.run(|x: &[f64]| Some(f(x))).unwrap()
     }
 
+    /// The accessors report the optimiser's state: its seed, the
+    /// generations told so far, the current mean and step size.
+    #[test]
+    fn accessors_report_the_state() {
+        let mut cm = Cmaes::new(CmaesConfig::new(vec![1.0, -2.0, 0.5], vec![0.3; 3]), 42).unwrap();
+        assert_eq!((cm.seed(), cm.generation(), cm.restarts()), (42, 0, 0));
+        assert_eq!(cm.mean(), &[1.0, -2.0, 0.5]);
+        assert_eq!(cm.sigma(), 0.3);
+        for g in 1..=3 {
+            let xs = cm.ask();
+            let scores: Vec<f64> = xs.iter().map(|x| -sphere(x)).collect();
+            cm.tell(&xs, &scores);
+            assert_eq!(cm.generation(), g);
+        }
+        assert_eq!(cm.mean(), cm.strategy.mean.as_slice());
+        assert_ne!(cm.mean(), &[1.0, -2.0, 0.5]);
+        assert_eq!(cm.sigma(), cm.strategy.sigma);
+        assert_eq!(cm.seed(), 42);
+    }
+
     #[test]
     fn default_parameters() {
         assert_eq!(StrategyParameters::default_population_size(4), 8);
