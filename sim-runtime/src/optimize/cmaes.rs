@@ -2655,6 +2655,16 @@ mod tests {
         let cm = after(many_small, &config);
         assert!(cm.finished.is_none() && !cm.small);
         assert_eq!(cm.strategy.params.lambda, 8 * default);
+
+        // The population cap: the next λ may reach it, not exceed it.
+        let cap = crate::optimize::MAX_POPULATION;
+        let mut capped = ipop.clone();
+        capped.population_size = Some(cap / 2);
+        let cm = after(vec![run(0, 10, cap / 2, false)], &capped);
+        assert!(cm.finished.is_none(), "{:?}", cm.finished);
+        assert_eq!(cm.strategy.params.lambda, cap);
+        let cm = after(vec![run(0, 10, cap / 2, false), run(10, 20, cap, false)], &capped);
+        assert!(cm.finished.as_deref().unwrap().contains("would exceed the cap"), "{:?}", cm.finished);
     }
 
     /// Each termination criterion fires at its definition's threshold and
