@@ -1085,7 +1085,8 @@ impl Optimizer for Cmaes {
 
         // Step size (change limited to a factor e, as in cmaes.m).
         st.sigma *= ((ps_norm / p.chi_n - 1.0) * p.cs / p.damps).min(1.0).exp();
-        let kth = ((0.1 + lambda as f64 / 4.0).ceil() as usize).min(lambda - 1);
+        // cmaes.m's 1-based 1 + ⌈0.1 + λ/4⌉, at most λ − 1 here for λ ≥ 2.
+        let kth = (0.1 + lambda as f64 / 4.0).ceil() as usize;
         if sel[order[0]].is_finite() && sel[order[0]] == sel[order[kth]] {
             st.sigma *= (0.2 + p.cs / p.damps).exp();
         }
@@ -1350,6 +1351,57 @@ mod tests {
         assert_ne!(cm.mean(), &[1.0, -2.0, 0.5]);
         assert_eq!(cm.sigma(), cm.strategy.sigma);
         assert_eq!(cm.seed(), 42);
+    }
+
+    /// The raw-cost histories keep their windows: full before a
+    /// generation, full after it, the oldest entry dropped and the
+    /// generation's best (and median) appended.
+    #[test]
+    fn histories_keep_their_windows() {
+        let mut config = CmaesConfig::new(vec![1.0, -2.0, 0.5], vec![0.3; 3]);
+        config.max_restarts = 0;
+        let mut cm = Cmaes::new(config, 5).unwrap();
+        // At iteration 1001 the stagnation window is ⌈0.2·1001⌉ = 201 and
+        // stays so at 1002.
+        cm.generation = 1001;
+        let st = &mut cm.strategy;
+        st.iteration = 1001;
+        let (fun_len, window) = (st.fun_hist_len(), st.stagnation_window(1001));
+        assert_eq!((fun_len, window), (23, 201));
+        // Improving, widely spread costs: no criterion fires.
+        st.fun_hist = (0..fun_len).map(|k| 1e6 - k as f64).collect();
+        st.best_hist = (0..window).map(|k| 1e6 - 10.0 * k as f64).collect();
+        st.median_hist = (0..window).map(|k| 2e6 - 10.0 * k as f64).collect();
+        let xs = cm.ask();
+        let costs: Vec<f64> = (0..xs.len()).map(|k| 1e3 + k as f64).collect();
+        let scores: Vec<f64> = costs.iter().map(|c| -c).collect();
+        cm.tell(&xs, &scores);
+        assert!(cm.runs().is_empty(), "{:?}", cm.runs());
+        let st = &cm.strategy;
+        assert_eq!(st.fun_hist.len(), fun_len);
+        assert_eq!((st.fun_hist[0], st.fun_hist[fun_len - 1]), (1e6 - 1.0, 1e3));
+        assert_eq!(st.best_hist.len(), window);
+        assert_eq!((st.best_hist[0], st.best_hist[window - 1]), (1e6 - 10.0, 1e3));
+        assert_eq!(st.median_hist.len(), window);
+        assert_eq!((st.median_hist[0], st.median_hist[window - 1]), (2e6 - 10.0, 1e3 + 3.0));
+    }
+
+    /// A covariance matrix that the update leaves indefinite ends the run
+    /// as numerical, keeping B and D as they were.
+    #[test]
+    fn an_indefinite_covariance_ends_the_run() {
+        let mut config = CmaesConfig::new(vec![0.0, 0.0], vec![1.0; 2]);
+        config.max_restarts = 0;
+        let mut cm = Cmaes::new(config, 2).unwrap();
+        let xs = cm.ask();
+        // Eigenvalues 3 and −1, which the update scales by 1 − c1 − cμ
+        // and adds less than that to.
+        cm.strategy.c = vec![1.0, 2.0, 2.0, 1.0];
+        let (b, d) = (cm.strategy.b.clone(), cm.strategy.d.clone());
+        let scores: Vec<f64> = xs.iter().map(|x| -sphere(x)).collect();
+        cm.tell(&xs, &scores);
+        assert_eq!(cm.finished().as_deref(), Some("numerical: covariance matrix not positive definite (run 1 of 1, λ = 6)"));
+        assert_eq!((&cm.strategy.b, &cm.strategy.d), (&b, &d));
     }
 
     #[test]
