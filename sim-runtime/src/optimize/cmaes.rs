@@ -1913,7 +1913,7 @@ mod tests {
     /// entry, wherever that entry is.
     #[test]
     fn checkpoint_checks_at_their_limits() {
-        use crate::optimize::runner::testing::{assert_invalid, resume_json, temp_dir};
+        use crate::optimize::runner::testing::{assert_invalid, assert_valid, temp_dir};
         use serde_json::{json, Value};
         let dir = temp_dir("cmaes-limits");
         // 40 generations into the second run: the penalty history is full.
@@ -1923,11 +1923,7 @@ mod tests {
         let history = original["optimizer"]["strategy"]["penalty"]["dfithist"].as_array().unwrap().len();
         assert_eq!(history, cap, "λ = {lambda}");
         let accepted = |edit: &dyn Fn(&mut Value)| {
-            let mut json = original.clone();
-            edit(&mut json["optimizer"]);
-            if let Err(e) = resume_json::<Cmaes>(&json, &dir.join("edited.json")) {
-                panic!("a valid edit was refused: {e}");
-            }
+            assert_valid::<Cmaes>(&original, &dir, |j| edit(&mut j["optimizer"]));
         };
         let check = |field: &str, edit: &dyn Fn(&mut Value)| {
             assert_invalid::<Cmaes>(&original, &dir, field, |j| edit(&mut j["optimizer"]));
@@ -1979,15 +1975,11 @@ mod tests {
     /// first.
     #[test]
     fn restart_records_of_a_checkpoint_are_checked() {
-        use crate::optimize::runner::testing::{assert_invalid, load, resume_json, temp_dir};
+        use crate::optimize::runner::testing::{assert_invalid, assert_valid, load, temp_dir};
         use serde_json::{json, Value};
         let dir = temp_dir("cmaes-runs");
         let accepted = |original: &Value, edit: &dyn Fn(&mut Value)| {
-            let mut json = original.clone();
-            edit(&mut json["optimizer"]);
-            if let Err(e) = resume_json::<Cmaes>(&json, &dir.join("edited.json")) {
-                panic!("a valid checkpoint was refused: {e}");
-            }
+            assert_valid::<Cmaes>(original, &dir, |j| edit(&mut j["optimizer"]));
         };
         let check = |original: &Value, field: &str, edit: &dyn Fn(&mut Value)| {
             assert_invalid::<Cmaes>(original, &dir, field, |j| edit(&mut j["optimizer"]));

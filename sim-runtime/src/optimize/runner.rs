@@ -955,6 +955,20 @@ pub(crate) mod testing {
     }
 
     /// Edits a copy of the checkpoint `original` with `edit`, resumes it and
+    /// asserts that it is accepted: the twin of [`assert_invalid`] for edits
+    /// at a check's limit.
+    pub(crate) fn assert_valid<O>(original: &Value, dir: &Path, edit: impl FnOnce(&mut Value))
+    where
+        O: Optimizer + DeserializeOwned,
+    {
+        let mut json = original.clone();
+        edit(&mut json);
+        if let Err(e) = resume_json::<O>(&json, &dir.join("edited.json")) {
+            panic!("a valid checkpoint was refused: {e}");
+        }
+    }
+
+    /// Edits a copy of the checkpoint `original` with `edit`, resumes it and
     /// asserts an [`OptimizeError::Invalid`] whose message starts with
     /// `field` (and names the file).
     pub(crate) fn assert_invalid<O>(original: &Value, dir: &Path, field: &str, edit: impl FnOnce(&mut Value))
